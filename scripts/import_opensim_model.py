@@ -1,5 +1,6 @@
 """Import an OpenSim gait2392-family model into what hexo ships: ``hexo_drake/data/opensim_<name>.json`` (the
-model description: bodies, joints, coupled-knee splines, coordinates, with provenance) and
+model description: bodies, joints, coupled-knee splines, coordinates and the knee muscles' fitted geometry and
+parameters, with provenance) and
 ``models/urdf/opensim_<name>.urdf`` (the same tree for URDF viewers; the couplings live in the JSON).
 
 Run once with the ``opensim`` extra installed; run time then needs no OpenSim:

@@ -136,14 +136,11 @@ def test_hermite_splines_equal_opensims_knee_functions(opensim, shared_dir):
                                         "models/opensim/gait2392_thelen2003muscle_nogeom.osim"])
 def test_import_reproduces_opensim_poses_and_inverse_dynamics(opensim, shared_dir, model_file):
     """Body poses and InverseDynamicsSolver generalized forces at 20 random states, coupled knee included: equal to
-    round-off (the import's own check, here with more samples and a tighter bound). Import under 10 s."""
-    import time
-
+    round-off (the import's own check, here with more samples and a tighter bound). The import's speed is
+    benchmarks/bench_opensim_id.py's."""
     from hexo_drake.models.opensim_import import import_osim, verify_against_opensim
 
-    start = time.perf_counter()
     description = import_osim(shared_dir / model_file)
-    assert time.perf_counter() - start < 10.0
     figures = verify_against_opensim(description, shared_dir / model_file, samples=20, seed=7)
     assert figures["max_pose_error"] < 1e-9 and figures["max_generalized_force_relative_error"] < 1e-9
 
@@ -158,7 +155,7 @@ def test_shipped_models_are_the_import_of_the_shared_models(opensim, shared_dir,
     shipped = json.loads(SHIPPED_MODELS[name].read_text())
     assert shipped["source"]["licence"] == "CC BY 3.0" and shipped["generator"].startswith("scripts/import_opensim_model.py")
     assert shipped["source"]["sha256"] == fresh["source"]["sha256"]
-    for key in ("bodies", "joints", "coordinates", "coordinate_order", "gravity_m_s2"):
+    for key in ("bodies", "joints", "coordinates", "coordinate_order", "gravity_m_s2", "knee_muscles"):
         assert json.dumps(shipped[key]) == json.dumps(fresh[key]), key
 
 
@@ -213,3 +210,65 @@ def test_osim_import_is_cached_and_reused(opensim, shared_dir, tmp_path, monkeyp
     assert len(cached) == 1 and cached[0].with_suffix(".urdf").is_file()
     second = load_model(shared_dir / "data/gait10dof18musc/subject01.osim")
     assert second.description.data == json.loads(cached[0].read_text()) == copy.deepcopy(first.description.data)
+
+
+def test_without_the_opensim_extra_an_osim_is_one_error(tmp_path, monkeypatch):
+    """No OpenSim installed (``import opensim`` fails): an .osim that is not cached yet is one line saying what to
+    install; a shipped or imported .json still loads."""
+    import sys
+
+    monkeypatch.setitem(sys.modules, "opensim", None)  # makes `import opensim` raise ImportError
+    monkeypatch.setenv("HEXO_CACHE_DIR", str(tmp_path / "cache"))
+    (tmp_path / "mine.osim").write_text("<OpenSimDocument/>")
+    with pytest.raises(HexoInputError, match=r"importing an .osim model needs the opensim extra \(pip install "
+                                             r"'hexo-drake\[opensim\]'\)"):
+        load_model(tmp_path / "mine.osim")
+    assert load_model("subject01").coordinates[0] == "pelvis_tilt"
+
+
+def _pendulum(opensim, path, with_spring=False):
+    """An OpenSim model outside the gait2392 family: a two-link arm on PinJoints (shoulder, elbow)."""
+    model = opensim.Model()
+    model.setName("arm")
+    upper = opensim.Body("upper_arm", 2.0, opensim.Vec3(0, -0.15, 0), opensim.Inertia(0.01))
+    lower = opensim.Body("forearm", 1.5, opensim.Vec3(0, -0.12, 0), opensim.Inertia(0.008))
+    for body in (upper, lower):
+        model.addBody(body)
+    model.addJoint(opensim.PinJoint("shoulder", model.getGround(), opensim.Vec3(0, 1.4, 0), opensim.Vec3(0), upper,
+                                    opensim.Vec3(0), opensim.Vec3(0)))
+    model.addJoint(opensim.PinJoint("elbow", upper, opensim.Vec3(0, -0.3, 0), opensim.Vec3(0), lower, opensim.Vec3(0),
+                                    opensim.Vec3(0)))
+    if with_spring:
+        spring = opensim.SpringGeneralizedForce("elbow_coord_0")
+        spring.setName("elbow_spring")
+        spring.setStiffness(10.0)
+        model.addForce(spring)
+    model.finalizeConnections()
+    model.printToXML(str(path))
+    return path
+
+
+def test_a_model_outside_the_family_is_one_error_where_it_is_used(opensim, tmp_path, monkeypatch, capsys):
+    """A two-link arm imports (its joints are supported: ID works on anything of them), and each use that needs a
+    gait2392-family model says so in one line naming what is missing: the seated knee its coordinates, the
+    whole-body human its bodies, the knee muscles their absence; a force the import does not carry names it."""
+    from hexo_drake.cli import main
+    from hexo_drake.models.opensim_import import import_osim
+
+    monkeypatch.setenv("HEXO_CACHE_DIR", str(tmp_path / "cache"))
+    arm = _pendulum(opensim, tmp_path / "arm.osim")
+    assert load_model(arm).coordinates == ("shoulder_coord_0", "elbow_coord_0")
+    out = tmp_path / "out"
+    assert main(["knee", "simulate", "--model", str(arm), "--out", str(out)]) == 2
+    assert ("a seated knee needs exactly one coordinate, knee_angle_r or knee_angle_l; it has ['shoulder_coord_0', "
+            "'elbow_coord_0']") in capsys.readouterr().err
+    subject = tmp_path / "s.yaml"
+    subject.write_text("mass_kg: 75\nheight_m: 1.8\n")
+    assert not out.exists()
+    assert main(["body", "urdf", "--subject", str(subject), "--model", str(arm), "--out-dir", str(out)]) == 2
+    assert "bodies ['pelvis', 'femur_r'" in capsys.readouterr().err
+    assert not any(out.iterdir())
+    assert main(["knee", "muscles", "--model", str(arm)]) == 2
+    assert "model arm: no knee muscles" in capsys.readouterr().err
+    with pytest.raises(HexoInputError, match=r"force elbow_spring \(SpringGeneralizedForce\) is not supported"):
+        import_osim(_pendulum(opensim, tmp_path / "sprung.osim", with_spring=True))

@@ -262,3 +262,24 @@ def test_cli_body_urdf_builds_the_imported_human(tmp_path, capsys):
     assert "72.6 kg" in capsys.readouterr().err
     assert main(["body", "urdf", "--anthropometry", "bogus", "--out-dir", str(tmp_path / "y")]) == 2
     assert "opensim:MODEL" in capsys.readouterr().err
+
+
+def test_cli_model_option_is_the_opensim_anthropometry(tmp_path, capsys):
+    """``--model subject01`` on ``hexo body urdf`` writes what ``--anthropometry opensim:subject01`` writes; both at
+    once is one line and exit 2; ``hexo reproduce balance --model`` of a missing file is one line, exit 2, no
+    results folder."""
+    from hexo_drake.cli import main
+
+    subject = tmp_path / "s01.yaml"
+    subject.write_text("name: s01\nmass_kg: 72.6\nheight_m: 1.80\n")
+    assert main(["body", "urdf", "--subject", str(subject), "--model", "subject01", "--out-dir", str(tmp_path / "a")]) == 0
+    assert main(["body", "urdf", "--subject", str(subject), "--anthropometry", "opensim:subject01",
+                 "--out-dir", str(tmp_path / "b")]) == 0
+    for name in ("human_s01.urdf", "exo_h3_s01.urdf"):
+        assert (tmp_path / "a" / name).read_text() == (tmp_path / "b" / name).read_text()
+    assert main(["body", "urdf", "--subject", str(subject), "--model", "subject01", "--anthropometry", "de_leva",
+                 "--out-dir", str(tmp_path / "c")]) == 2
+    assert "give --model or --anthropometry, not both" in capsys.readouterr().err
+    assert main(["reproduce", "balance", "--model", str(tmp_path / "missing.osim"), "--out", str(tmp_path / "bal")]) == 2
+    assert "missing.osim: no such file" in capsys.readouterr().err
+    assert not (tmp_path / "bal").exists()

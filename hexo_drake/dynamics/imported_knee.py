@@ -23,7 +23,11 @@ class ImportedKneeInverseDynamics:
     def __init__(self, model: OpensimModel, stop: JointStop | None = None):
         if len(model.coordinates) != 1 or model.coordinates[0] not in ("knee_angle_r", "knee_angle_l"):
             raise HexoInputError(f"model {model.description.name}: a seated knee needs exactly one coordinate, "
-                                 f"knee_angle_r or knee_angle_l; it has {list(model.coordinates)}")
+                                 f"knee_angle_r or knee_angle_l; it has {list(model.coordinates)} (a gait2392-family "
+                                 "seated derivative, everything but the knee welded, as gait2392_knee_seated_5musc.osim)")
+        if model.description.data["coordinates"][model.coordinates[0]].get("locked"):
+            raise HexoInputError(f"model {model.description.name}: its coordinate {model.coordinates[0]} is locked; "
+                                 "a seated knee moves")
         self.model, self.stop = model, stop
 
     def gravity_torque(self, theta) -> np.ndarray:

@@ -55,14 +55,12 @@ is not used.)
 
 import dataclasses
 import functools
-import os
-from pathlib import Path
 
 import numpy as np
 
 from hexo_drake.errors import HexoInputError
 from hexo_drake.models.anthropometry import GAIT2392_PELVIS_HEIGHT_M, Segment, gait2392_data, generic_foot_length_m
-from hexo_drake.models.opensim_import import SHIPPED_MODELS, OpensimModel, load_model
+from hexo_drake.models.opensim_import import SHIPPED_MODELS, OpensimModel, load_model, model_version
 
 PREFIX = "opensim:"
 """An anthropometry naming an imported model: ``opensim:<shipped name | model .json | .osim>``."""
@@ -111,12 +109,7 @@ def imported_human(anthropometry: str) -> ImportedHuman:
         raise HexoInputError(f"anthropometry {anthropometry!r}: an imported model is named '{PREFIX}<model>', "
                              f"<model> one of {sorted(SHIPPED_MODELS)}, an imported model's .json or an .osim")
     model = anthropometry[len(PREFIX):]
-    try:
-        stat = os.stat(SHIPPED_MODELS.get(model, Path(model)))
-        version = (stat.st_mtime_ns, stat.st_size)
-    except OSError:
-        version = None  # load_model reports the missing file
-    return _cached(model, version)
+    return _cached(model, model_version(model))
 
 
 @functools.lru_cache(maxsize=8)

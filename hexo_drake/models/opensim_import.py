@@ -27,14 +27,20 @@ f'(q). By the principle of virtual work the generalized force on q is the chain'
 on the coupling Jacobian, τ_q = Jᵀ τ_s(s, ṡ, s̈): exact frame by frame, since the coupling's constraint
 forces do no work along J. This is why the representation was chosen: it is OpenSim's joint, not an
 approximation of it (a fixed or fitted axis is an approximation whose error is in the gravity term; see
-``tests/test_opensim_knee_id.py``). A forward simulation of the chain would need the coupling as constraints,
-which this module does not add: it serves inverse dynamics.
+``tests/test_opensim_knee_id.py``). Drake cannot integrate the chain with its spline coupling; the seated knee's
+forward plant is its one coordinate with these exact coupled dynamics (:mod:`hexo_drake.models.coupled_knee`).
 
 Splines: OpenSim's ``SimmSpline`` (and ``NaturalCubicSpline``) is a C¹ piecewise cubic with knots at its x
 values; a cubic piece is fixed by its end values and slopes, so the import stores the knots, the values and
 OpenSim's own slopes (``calcDerivative``) and evaluates the cubic Hermite interpolant: the same function to
 round-off, derivatives included. Outside the knots a SimmSpline continues linearly with its end slope.
 ``MultiplierFunction`` (the scale a scaled model wraps the knee splines in) is folded into the values.
+
+Muscles: the muscles that cross the knee (``knee_angle_r``, else ``knee_angle_l``) are fitted at import into the
+representation hexo's knee study uses (:mod:`hexo_drake.muscles.opensim_fit`: length and moment-arm polynomials of
+knee and hip flexion evaluated with OpenSim, F0, l_opt, l_ts, pennation, v_max), stored as ``knee_muscles`` in the
+same layout as ``hexo_drake/data/gait2392_knee_muscles.json``, and read by
+:func:`hexo_drake.muscles.geometry.knee_muscles` (``model=``): a user's scaled model gives its own muscles.
 
 Supported (anything else is one error naming it): joints ``WeldJoint``, ``PinJoint``, ``SliderJoint``,
 ``PlanarJoint``, ``CustomJoint``; axis functions ``Constant``, ``LinearFunction``, ``SimmSpline``,
@@ -61,6 +67,8 @@ from pydrake.multibody.tree import MultibodyForces
 from hexo_drake.errors import HexoInputError
 
 FORMAT = "hexo-opensim-model/1"
+IMPORTER = 2
+"""Version of what an import holds (2: the knee muscles); a cached import of another version is imported again."""
 SUPPORTED_JOINTS = ("WeldJoint", "PinJoint", "SliderJoint", "PlanarJoint", "CustomJoint")
 SUPPORTED_FUNCTIONS = ("Constant", "LinearFunction", "SimmSpline", "NaturalCubicSpline", "MultiplierFunction")
 DATA_DIR = Path(__file__).resolve().parents[1] / "data"
@@ -345,16 +353,31 @@ def cache_dir() -> Path:
     return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "hexo-drake" / "opensim"
 
 
+def model_version(model: str | Path) -> tuple[int, int] | None:
+    """(mtime, size) of the file behind ``model`` (as :func:`load_model` takes it), a key for caches of what is
+    derived from it; None if there is no such file (:func:`load_model` then reports it)."""
+    try:
+        stat = os.stat(SHIPPED_MODELS.get(str(model), Path(model)))
+    except OSError:
+        return None
+    return stat.st_mtime_ns, stat.st_size
+
+
 def load_model(model: str | Path) -> OpensimModel:
-    """An :class:`OpensimModel` from a shipped name (:data:`SHIPPED_MODELS`), a cached import (``.json``) or an
+    """An :class:`OpensimModel` of :func:`load_description`."""
+    return OpensimModel(load_description(model))
+
+
+def load_description(model: str | Path) -> ModelDescription:
+    """The :class:`ModelDescription` of a shipped name (:data:`SHIPPED_MODELS`), a cached import (``.json``) or an
     ``.osim`` file (imported once with the ``opensim`` extra, then read from :func:`cache_dir`, keyed by the
     file's SHA-256, so the import runs once per model file)."""
     key = str(model)
     if key in SHIPPED_MODELS:
-        return OpensimModel(ModelDescription.load(SHIPPED_MODELS[key]))
+        return ModelDescription.load(SHIPPED_MODELS[key])
     path = Path(key)
     if path.suffix.lower() == ".json":
-        return OpensimModel(ModelDescription.load(path))
+        return ModelDescription.load(path)
     if path.suffix.lower() != ".osim":
         raise HexoInputError(f"--model {key}: expected an OpenSim .osim file, an imported model .json or one "
                              f"of {sorted(SHIPPED_MODELS)}")
@@ -363,11 +386,13 @@ def load_model(model: str | Path) -> OpensimModel:
     digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
     cached = cache_dir() / f"{path.stem}-{digest}.json"
     if cached.is_file():
-        return OpensimModel(ModelDescription.load(cached))
+        description = ModelDescription.load(cached)
+        if description.data.get("importer") == IMPORTER:
+            return description
     description = import_osim(path)
     cached.parent.mkdir(parents=True, exist_ok=True)
     description.save(cached)
-    return OpensimModel(description)
+    return description
 
 
 def _opensim():
@@ -539,7 +564,18 @@ def import_osim(path: Path, verify: bool = True) -> ModelDescription:
         "joints": joints,
         "coordinates": coordinates,
         "coordinate_order": order,
+        "importer": IMPORTER,
     }
+    from hexo_drake.muscles.opensim_fit import model_knee_muscles
+
+    try:
+        muscles = model_knee_muscles(opensim, model, where)
+    except HexoInputError:
+        raise
+    except Exception as error:  # OpenSim raises its own exception types
+        raise HexoInputError(f"{where}: OpenSim cannot evaluate its knee muscles ({str(error).splitlines()[0]})") from None
+    if muscles is not None:
+        data["knee_muscles"] = muscles
     description = ModelDescription(data)
     if verify:
         data["verification"] = verify_against_opensim(description, path)

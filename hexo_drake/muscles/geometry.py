@@ -18,6 +18,12 @@ e_k = ∂ln l_mt/∂ln s_k measured in OpenSim (Σ_k e_k = 1; e.g. vasti ≈ 0.9
 a uniform scale s (only height known), s_m = s exactly, as in OpenSim. F0 is not scaled (neither
 does the Scale tool).
 
+An imported OpenSim model (``model=``: a shipped name, an imported ``.json`` or an ``.osim``,
+:mod:`hexo_drake.models.opensim_import`) carries its own knee muscles, fitted the same way at import
+(:mod:`hexo_drake.muscles.opensim_fit`): :func:`knee_muscles` then takes the model's muscles, names and
+parameters as they are — the model is the subject's scaled body, so no scaling rule applies. A model
+without a hip coordinate (a seated derivative) has its muscles at its own hip posture only.
+
 Range: the public functions here raise :class:`HexoInputError` for a knee angle outside the fitted
 0..120 deg (a polynomial is not to be trusted outside its data) or a hip angle outside -10..120 deg.
 Inside a simulation (:meth:`MuscleSet.geometry`, used by ``HillMuscles``) the length is continued
@@ -38,6 +44,7 @@ from numba.extending import register_jitable
 
 from hexo_drake.errors import HexoInputError
 from hexo_drake.models.anthropometry import segment_length_scale
+from hexo_drake.models.opensim_import import load_description, model_version
 from hexo_drake.models.subject import Subject
 from hexo_drake.muscles.curves import ThelenCurveParameters
 
@@ -56,16 +63,34 @@ def gait2392_knee_muscle_data() -> dict:
     return json.loads(resources.files("hexo_drake.data").joinpath("gait2392_knee_muscles.json").read_text())
 
 
-def knee_range_rad() -> tuple[float, float]:
+def knee_muscle_data(model: str | None = None) -> dict:
+    """The fitted knee-muscle data of gait2392 (``model`` None) or of an imported OpenSim model (module doc)."""
+    if model is None:
+        return gait2392_knee_muscle_data()
+    return _imported_muscle_data(str(model), model_version(model))
+
+
+@functools.lru_cache(maxsize=8)
+def _imported_muscle_data(model: str, version) -> dict:
+    description = load_description(model)
+    data = description.data.get("knee_muscles")
+    if data is None:
+        raise HexoInputError(f"model {description.name}: no knee muscles (none of its muscles crosses the knee, or "
+                             "it was imported before muscles were: import its .osim again)")
+    return data
+
+
+def knee_range_rad(model: str | None = None) -> tuple[float, float]:
     """Knee flexion range of the fit (rad)."""
-    lo, hi = gait2392_knee_muscle_data()["fit"]["knee_range_deg"]
+    lo, hi = knee_muscle_data(model)["fit"]["knee_range_deg"]
     return math.radians(lo), math.radians(hi)
 
 
-def _muscle(name: str) -> dict:
-    muscles = gait2392_knee_muscle_data()["muscles"]
+def _muscle(name: str, model: str | None = None) -> dict:
+    muscles = knee_muscle_data(model)["muscles"]
     if name not in muscles:
-        raise HexoInputError(f"muscle {name!r} is not a fitted gait2392 knee muscle; expected one of "
+        where = "gait2392" if model is None else f"model {model}"
+        raise HexoInputError(f"muscle {name!r} is not a fitted {where} knee muscle; expected one of "
                              f"{list(muscles)}")
     return muscles[name]
 
@@ -83,11 +108,13 @@ def length_scale(subject: Subject, name: str) -> float:
     return math.prod(segment_length_scale(subject, segment) ** e for segment, e in exponents.items())
 
 
-def knee_polynomial(name: str, hip_rad: float) -> np.ndarray:
-    """Unscaled coefficients c_i of l_mt(θ) = Σ_i c_i θ^i (m) at hip flexion ``hip_rad``."""
-    lo, hi = (math.radians(d) for d in gait2392_knee_muscle_data()["fit"]["hip_range_deg"])
-    _check_angle("hip_flexion", hip_rad, lo, hi)
-    c = np.array(_muscle(name)["coefficients"])
+def knee_polynomial(name: str, hip_rad: float, model: str | None = None) -> np.ndarray:
+    """Unscaled coefficients c_i of l_mt(θ) = Σ_i c_i θ^i (m) at hip flexion ``hip_rad`` (a model without a hip
+    coordinate: its own hip, ``hip_rad`` unused)."""
+    hip_range = knee_muscle_data(model)["fit"]["hip_range_deg"]
+    if hip_range is not None:
+        _check_angle("hip_flexion", hip_rad, *(math.radians(d) for d in hip_range))
+    c = np.array(_muscle(name, model)["coefficients"])
     return c @ hip_rad ** np.arange(c.shape[1])
 
 
@@ -183,32 +210,36 @@ class MuscleSet:
         return self._evaluate(theta_rad, 1)
 
 
-def _curve_parameters(names) -> ThelenCurveParameters:
+def _curve_parameters(names, model: str | None = None) -> ThelenCurveParameters:
     keys = {"kshape_active": "KshapeActive", "kshape_passive": "KshapePassive",
             "fmax_muscle_strain": "FmaxMuscleStrain", "af": "Af", "flen": "Flen",
             "fmax_tendon_strain": "FmaxTendonStrain"}
-    sets = {tuple(_muscle(n)["thelen2003"][v] for v in keys.values()) for n in names}
+    sets = {tuple(_muscle(n, model)["thelen2003"][v] for v in keys.values()) for n in names}
     if len(sets) != 1:
         raise HexoInputError(f"muscles {list(names)} have different Thelen curve shapes; HillMuscles needs one")
     return ThelenCurveParameters(**dict(zip(keys, sets.pop())))
 
 
 def knee_muscles(subject: Subject, names=EMG_MUSCLES, hip_deg: float = SEATED_HIP_DEG,
-                 alpha: dict[str, float] | None = None) -> MuscleSet:
-    """The gait2392 knee muscles ``names`` scaled to ``subject`` at hip flexion ``hip_deg``.
+                 alpha: dict[str, float] | None = None, model: str | None = None) -> MuscleSet:
+    """The gait2392 knee muscles ``names`` scaled to ``subject`` at hip flexion ``hip_deg``; with ``model``, the
+    imported OpenSim model's own muscles ``names``, unscaled (module doc). ``names`` None: the five EMG muscles, or
+    with ``model`` all its knee muscles.
 
     ``alpha`` maps muscle names to Borgonovi et al. Eq. 6 scale factors (missing names: 1).
     """
+    if names is None:
+        names = EMG_MUSCLES if model is None else tuple(knee_muscle_data(model)["muscles"])
     names = tuple(names)
     alpha = dict(alpha or {})
     for key in alpha:
         if key not in names:
             raise HexoInputError(f"alpha.{key}: not one of the muscles {list(names)}")
     hip_rad = math.radians(hip_deg)
-    records = [_muscle(n) for n in names]
-    scales = [length_scale(subject, n) for n in names]
-    coefficients = [tuple(knee_polynomial(n, hip_rad) * s) for n, s in zip(names, scales)]
-    knee_range = knee_range_rad()
+    records = [_muscle(n, model) for n in names]
+    scales = [length_scale(subject, n) if model is None else 1.0 for n in names]
+    coefficients = [tuple(knee_polynomial(n, hip_rad, model) * s) for n, s in zip(names, scales)]
+    knee_range = knee_range_rad(model)
     grid = np.linspace(*knee_range, 61)
     mean_r_flex = [-np.mean(np.polynomial.polynomial.polyval(grid, np.polynomial.polynomial.polyder(c)))
                    for c in coefficients]
@@ -225,15 +256,17 @@ def knee_muscles(subject: Subject, names=EMG_MUSCLES, hip_deg: float = SEATED_HI
         length_coefficients_m=tuple(coefficients),
         hip_flexion_rad=hip_rad,
         knee_range_rad=knee_range,
-        curves=_curve_parameters(names),
+        curves=_curve_parameters(names, model),
     )
 
 
 def muscle_table(subject: Subject, knee_deg: list[float], hip_deg: float = SEATED_HIP_DEG,
-                 names=EMG_MUSCLES) -> pd.DataFrame:
+                 names=None, model: str | None = None) -> pd.DataFrame:
     """Tidy table, one row per muscle and knee angle: ``muscle`` (OpenSim name), ``knee_flexion_deg``,
-    ``mt_length_m`` and ``moment_arm_m`` (OpenSim's sign: positive = extension moment, = -r_flex)."""
-    muscles = knee_muscles(subject, names, hip_deg)
+    ``mt_length_m`` and ``moment_arm_m`` (OpenSim's sign: positive = extension moment, = -r_flex); ``names``
+    default: the five EMG muscles, or all the ``model``'s knee muscles (:func:`knee_muscles`)."""
+    muscles = knee_muscles(subject, names, hip_deg, model=model)
+    names = muscles.names
     theta = np.radians(np.asarray(knee_deg, dtype=float).ravel())
     length, r_flex = muscles.l_mt(theta), muscles.r_flex(theta)
     return pd.DataFrame({

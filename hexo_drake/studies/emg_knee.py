@@ -21,14 +21,12 @@ from hexo_drake.calibration import CalibrationResult, CalibrationSpec, EmgModelP
 from hexo_drake.control.neural import NeuralControl, NeuralKneeController, inverse_activation
 from hexo_drake.control.sea import SeaParameters
 from hexo_drake.dynamics.differentiation import differentiate
-from hexo_drake.dynamics.inverse import KneeInverseDynamics
 from hexo_drake.emg import EmgProcessing, design_filters, process_emg
 from hexo_drake.emg_assisted import EmgAssistedResult, EmgAssistedWeights, emg_assisted
 from hexo_drake.emg_torque import emg_to_knee_torque
 from hexo_drake.errors import HexoInputError, require_positive
 from hexo_drake.timing import StageTimer
 from hexo_drake.metrics import tracking_metrics
-from hexo_drake.models.seated_knee import seated_knee_plant
 from hexo_drake.models.subject import Subject, load_subject
 from hexo_drake.models.virtual_subject import (EMG_CHANNELS, VirtualSubjectConfig, mvc_trial, synthesize_emg,
                                                true_muscles)
@@ -36,7 +34,7 @@ from hexo_drake.muscles.geometry import OTHER_KNEE_MUSCLES, MuscleSet, knee_musc
 from hexo_drake.muscles.hill import HillMuscles
 from hexo_drake.protocol import PHASES, FlexionExtension
 from hexo_drake.simulation import make_simulator, sample_outputs, simulate_dense
-from hexo_drake.studies.knee import (HumanTorque, KneeScenario, build_knee_diagram, knee_stop, run_forward,
+from hexo_drake.studies.knee import (HumanTorque, KneeScenario, build_knee_diagram, knee_inverse_dynamics, run_forward,
                                      subject_feedforward, table_human)
 
 
@@ -149,8 +147,7 @@ def run_trial(scenario: EmgKneeScenario, name: str, phase: str, protocol: Flexio
     knee = dataclasses.replace(scenario.knee, protocol=protocol)
     m = knee.measurement
     times = np.arange(0.0, protocol.duration_s + 0.5 / m.sample_rate_hz, 1.0 / m.sample_rate_hz)
-    plant = seated_knee_plant(subject, knee.orthosis, knee.anthropometry)
-    inverse = KneeInverseDynamics(plant, knee_stop())
+    inverse = knee_inverse_dynamics(subject, knee)
     reference, _, _ = protocol.reference(times)
     human = neuromuscular_human(muscles, scenario.virtual_subject.true_shape_factor, scenario.neural, times,
                                 subject_feedforward(knee, inverse, phase, times), scenario.tendon)
@@ -181,9 +178,8 @@ def human_torques(trial: Trial, subject: Subject, scenario: EmgKneeScenario, mvc
                   parameters: EmgModelParameters | None) -> tuple[np.ndarray, pd.DataFrame, np.ndarray]:
     """The pipeline's τ_ID and τ_EMG (step 2) on the trial's 1 kHz grid, and the EMG-chain table."""
     knee = trial.scenario
-    plant = seated_knee_plant(subject, knee.orthosis, knee.anthropometry)
     theta, thetadot, thetaddot = differentiate(trial.times, trial.measured["theta"], knee.differentiation)
-    tau_id = KneeInverseDynamics(plant, knee_stop()).torque(theta, thetadot, thetaddot, trial.measured["tau_orthosis"])
+    tau_id = knee_inverse_dynamics(subject, knee).torque(theta, thetadot, thetaddot, trial.measured["tau_orthosis"])
     nominal = knee_muscles(subject, tuple(EMG_CHANNELS))
     activation, scale, delay = scenario.activation, None, 0.0
     if parameters is not None:
@@ -215,7 +211,7 @@ def calibrate_on(trial: Trial, chain: pd.DataFrame, subject: Subject,
                                  trial.measured["tau_orthosis"], scenario.calibration_rate_hz,
                                  trial.times[0] + EDGE_S, trial.times[-1] - EDGE_S)
     knee = trial.scenario
-    inverse = KneeInverseDynamics(seated_knee_plant(subject, knee.orthosis, knee.anthropometry), knee_stop())
+    inverse = knee_inverse_dynamics(subject, knee)
     return calibrate([segment], scenario.calibration_rate_hz, knee_muscles(subject, tuple(EMG_CHANNELS)),
                      scenario.activation, inverse, scenario.calibration_spec, scenario.tendon)
 

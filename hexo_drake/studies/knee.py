@@ -5,6 +5,9 @@ seed's authors had (θ from the orthosis encoder, τ_R from the actuator), inver
 human torque from them (Eq. 2), and a forward simulation driven by that torque with the orthosis
 controller in the loop (Eq. 8) is compared with the performed motion.
 
+With ``model`` (an imported OpenSim seated knee, :mod:`hexo_drake.models.coupled_knee`) the inverse dynamics
+and every plant are its spline-coupled knee instead of the subject's fixed axis.
+
 Every simulation of a knee Diagram checks, after each integrator step, that the knee stays within
 what a knee can do (:func:`knee_limits`: its reachable range and speed, the muscles' and the
 actuator's torque capacity); leaving it ends the run as diverged, with the time and the reason.
@@ -27,6 +30,7 @@ from hexo_drake.dynamics.differentiation import Differentiation, differentiate
 from hexo_drake.dynamics.inverse import KneeInverseDynamics
 from hexo_drake.errors import HexoInputError
 from hexo_drake.metrics import tracking_metrics
+from hexo_drake.models.coupled_knee import CoupledKneeInverseDynamics, CoupledKneePlant, coupled_knee_dynamics
 from hexo_drake.models.joint_limits import JointStop, joint_stop_system
 from hexo_drake.models.seated_knee import (KNEE_MAX_SPEED_RAD_PER_S, KNEE_RANGE_DEG, KNEE_REACHABLE_DEG,
                                            STANDARD_GRAVITY, KneeOrthosis, add_seated_knee, seated_knee_plant)
@@ -66,6 +70,11 @@ class KneeScenario:
 
     subject: str = DEFAULT_SUBJECT
     anthropometry: str = "gait2392"
+    model: str | None = None
+    """An imported OpenSim seated knee (``gait2392_knee_seated``, an imported ``.json`` or an ``.osim``, imported
+    once with the opensim extra) instead of the subject's fixed-axis knee: its spline-coupled knee in the inverse
+    dynamics and in every simulation (:mod:`hexo_drake.models.coupled_knee`); ``subject`` still sets the torque
+    limits, ``anthropometry`` is not used. Default: none."""
     orthosis: KneeOrthosis = KneeOrthosis()
     impedance: ImpedanceGains = ImpedanceGains()
     sea: SeaParameters | None = None
@@ -89,6 +98,8 @@ class KneeScenario:
         if len(set(self.phases)) != len(self.phases):
             raise HexoInputError(f"phases: each phase at most once, got {self.phases}")
         load_subject(self.subject)
+        if self.model is not None:
+            coupled_knee_dynamics(self.model, self.orthosis)
         rate, duration = self.measurement.sample_rate_hz, self.protocol.duration_s
         samples = math.floor(duration * rate) + 1
         if samples > MAX_SAMPLES_PER_TRIAL:
@@ -109,6 +120,14 @@ class KneeScenario:
 
 def knee_stop() -> JointStop:
     return JointStop(*(math.radians(v) for v in KNEE_RANGE_DEG))
+
+
+def knee_inverse_dynamics(subject: Subject, scenario: KneeScenario):
+    """Eq. 2 on the scenario's knee + orthosis: the subject's fixed-axis knee, or the ``model``'s coupled knee
+    (:class:`~hexo_drake.models.coupled_knee.CoupledKneeInverseDynamics`); both with the knee stops."""
+    if scenario.model is not None:
+        return CoupledKneeInverseDynamics(coupled_knee_dynamics(scenario.model, scenario.orthosis), knee_stop())
+    return KneeInverseDynamics(seated_knee_plant(subject, scenario.orthosis, scenario.anthropometry), knee_stop())
 
 
 def knee_limits(subject: Subject, scenario: KneeScenario) -> list[Limit]:
@@ -143,16 +162,14 @@ class KneeDiagram:
     """An assembled seated-knee Diagram, the ports worth sampling, and how to set its initial state."""
 
     diagram: object
-    plant: MultibodyPlant
+    plant: MultibodyPlant | CoupledKneePlant
     ports: dict
     initializers: list = dataclasses.field(default_factory=list)
 
     def initial_context(self, theta0: float, thetadot0: float = 0.0):
         """The knee at rest-consistent (θ0, θ̇0); every initializer then sets its own system's state."""
         context = self.diagram.CreateDefaultContext()
-        plant_context = self.plant.GetMyMutableContextFromRoot(context)
-        self.plant.SetPositions(plant_context, [theta0])
-        self.plant.SetVelocities(plant_context, [thetadot0])
+        self.plant.GetMyMutableContextFromRoot(context).SetContinuousState([theta0, thetadot0])  # [q, v] of either
         for initialize in self.initializers:
             initialize(context, theta0, thetadot0)
         return context
@@ -198,10 +215,13 @@ def build_knee_diagram(subject: Subject, scenario: KneeScenario, phase: str, add
     ``add_human(builder, knee_state_port, subject_reference, scenario) -> HumanTorque`` adds the
     person (:func:`table_human`, :func:`voluntary_human`, or a neuromuscular model)."""
     builder = DiagramBuilder()
-    plant = builder.AddSystem(MultibodyPlant(0.0))
-    plant.set_name("plant")
-    add_seated_knee(plant, subject, scenario.orthosis, scenario.anthropometry)
-    plant.Finalize()
+    if scenario.model is not None:
+        plant = builder.AddSystem(CoupledKneePlant(coupled_knee_dynamics(scenario.model, scenario.orthosis)))
+    else:
+        plant = builder.AddSystem(MultibodyPlant(0.0))
+        plant.set_name("plant")
+        add_seated_knee(plant, subject, scenario.orthosis, scenario.anthropometry)
+        plant.Finalize()
     state = plant.get_state_output_port()
 
     subject_reference = builder.AddSystem(ReferenceSource(scenario.protocol))
@@ -255,10 +275,11 @@ def run_forward(knee: KneeDiagram, times: np.ndarray, theta0: float, thetadot0: 
     return sample_outputs(knee.diagram, knee.diagram.CreateDefaultContext(), trajectory, times, knee.ports)
 
 
-def subject_feedforward(scenario: KneeScenario, inverse: KneeInverseDynamics, phase: str,
+def subject_feedforward(scenario: KneeScenario, inverse: KneeInverseDynamics | CoupledKneeInverseDynamics, phase: str,
                         times: np.ndarray) -> np.ndarray:
     """τ_ff(t): the subject's internal-model torque along its reference (inverse dynamics of θ_d on
-    its own leg + orthosis), less the orthosis torque it expects there if ``scenario.anticipation``."""
+    its own leg + orthosis), less the orthosis torque it expects there if ``scenario.anticipation``; ``inverse``
+    is the scenario's own knee (:func:`knee_inverse_dynamics`)."""
     reference, velocity, acceleration = scenario.protocol.reference(times)
     feedforward = inverse.torque(reference, velocity, acceleration, include_stop=False)
     if scenario.anticipation:
@@ -272,8 +293,7 @@ def run_phase(scenario: KneeScenario, phase: str) -> tuple[pd.DataFrame, dict]:
     subject = load_subject(scenario.subject)
     protocol, m = scenario.protocol, scenario.measurement
     times = np.arange(0.0, protocol.duration_s + 0.5 / m.sample_rate_hz, 1.0 / m.sample_rate_hz)
-    plant = seated_knee_plant(subject, scenario.orthosis, scenario.anthropometry)
-    inverse = KneeInverseDynamics(plant, knee_stop())
+    inverse = knee_inverse_dynamics(subject, scenario)
     ref, ref_dot, _ = protocol.reference(times)
     feedforward = subject_feedforward(scenario, inverse, phase, times)
 
