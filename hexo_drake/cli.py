@@ -55,7 +55,8 @@ def _knee_simulate(args) -> None:
                 f"peak |τ_R| {m['peak_abs_Nm']['tau_orthosis']:.1f} N·m"
                 for phase, m in ((phase, metrics[f"phase_{phase}"]) for phase in scenario.phases)]
 
-    _reproduce(args, KneeScenario, run)
+    _reproduce(args, KneeScenario, run,
+               lambda scenario: scenario if args.model is None else dataclasses.replace(scenario, model=args.model))
 
 
 def _knee_id(args) -> None:
@@ -128,7 +129,7 @@ def _knee_muscles(args) -> None:
     from hexo_drake.muscles.geometry import muscle_table
 
     knee_deg = _angle_list(args.knee_deg)
-    table = muscle_table(load_subject(args.subject), knee_deg, hip_deg=args.hip_deg)
+    table = muscle_table(load_subject(args.subject), knee_deg, hip_deg=args.hip_deg, model=args.model)
     print(table.to_csv(index=False) if args.csv else table.to_string(index=False), end="" if args.csv else "\n")
 
 
@@ -138,7 +139,12 @@ def _urdf(args) -> None:
 
     from hexo_drake.io.results import write_text
 
-    text = seated_knee_urdf(load_subject(args.subject), KneeOrthosis(), args.anthropometry)
+    if args.model is None:
+        text = seated_knee_urdf(load_subject(args.subject), KneeOrthosis(), args.anthropometry)
+    else:
+        from hexo_drake.models.coupled_knee import seated_knee_model
+
+        text = seated_knee_model(args.model).description.urdf()
     write_text(Path(args.out), text)
     print(f"wrote {args.out}")
 
@@ -235,12 +241,12 @@ def _mvc_recordings(args):
     return [read_recording(p, knee_deg=90.0) for p in args.mvc or ()]  # the angle of an MVC trial is not used
 
 
-def _inverse_dynamics(subject):
-    from hexo_drake.dynamics.inverse import KneeInverseDynamics
-    from hexo_drake.models.seated_knee import KneeOrthosis, seated_knee_plant
-    from hexo_drake.studies.knee import knee_stop
+def _inverse_dynamics(subject, model=None):
+    """Eq. 2 of the seated knee without orthosis: the subject's fixed-axis knee, or ``model``'s coupled knee."""
+    from hexo_drake.models.seated_knee import KneeOrthosis
+    from hexo_drake.studies.knee import KneeScenario, knee_inverse_dynamics
 
-    return KneeInverseDynamics(seated_knee_plant(subject, KneeOrthosis(mass_kg=0.0)), knee_stop())
+    return knee_inverse_dynamics(subject, KneeScenario(orthosis=KneeOrthosis(mass_kg=0.0), model=model))
 
 
 def _emg_torque(args) -> None:
@@ -255,8 +261,12 @@ def _emg_torque(args) -> None:
     norm = None
     if calibration is None:
         norm = normaliser([recording], _mvc_recordings(args), trial_peak=args.trial_peak)
+    if calibration is not None and args.model is not None:
+        raise HexoInputError(f"--model {args.model}: the calibrated subject {args.calibration} carries its own model "
+                             f"({calibration.emg_calibration.model}); give one or the other")
     table = recording_torque(recording, subject, None if calibration is None else calibration.emg_calibration,
-                             normaliser_=norm, channel_map=_channel_map(args) or None, hip_deg=args.hip_deg)
+                             normaliser_=norm, channel_map=_channel_map(args) or None, hip_deg=args.hip_deg,
+                             model=args.model)
     if out.suffix.lower() == ".sto":
         written = _write_emg_opensim(out, table)
     else:
@@ -286,8 +296,9 @@ def _emg_calibrate(args) -> None:
     subject = load_subject(args.subject)
     trials = _emg_recordings(args, args.trials, args.kinematics)
     with _progress_bar():
-        result = calibrate_subject(subject, trials, _inverse_dynamics(subject), mvc=_mvc_recordings(args),
-                                   channel_map=_channel_map(args) or None, hip_deg=args.hip_deg, progress=_progress)
+        result = calibrate_subject(subject, trials, _inverse_dynamics(subject, args.model), mvc=_mvc_recordings(args),
+                                   channel_map=_channel_map(args) or None, hip_deg=args.hip_deg, model=args.model,
+                                   progress=_progress)
     result.save(out)
     fit = result.emg_calibration.fit
     print(f"wrote {out}: τ_EMG vs τ_ID RMSE {fit.rmse_before_Nm:.2f} → {fit.rmse_after_Nm:.2f} N·m, R² "
@@ -301,6 +312,9 @@ def _recording_options(parser) -> None:
                         help="named subject or a subject / calibrated subject YAML (default: borgonovi2021)")
     parser.add_argument("--hip-deg", type=float, default=90.0, help="hip flexion (deg) of the seated posture "
                                                                    "(default: 90)")
+    parser.add_argument("--model", default=None, help="an imported OpenSim model (shipped name, .json or .osim) "
+                        "whose own knee muscles and coupled knee are used (default: gait2392's muscles scaled to "
+                        "--subject, fixed-axis knee)")
     parser.add_argument("--mvc", action="append", default=None, metavar="FILE", help="an MVC trial (repeatable; default: none, "
                         "normalise by the recordings' own peak, a pseudo-MVC, warned about)")
     parser.add_argument("--channel-map", action="append", metavar="MUSCLE=CHANNEL",
@@ -316,6 +330,19 @@ def _whole_body_options(parser) -> None:
                         help="segment inertial parameters: gait2392 (scaled), de_leva, or opensim:MODEL, an imported "
                              "OpenSim model's bodies (a shipped name such as subject01, an imported .json or an .osim; "
                              "the subject's mass must be the model's)")
+    parser.add_argument("--model", default=None, help="an OpenSim model as the human: a shipped name such as "
+                        "subject01, an imported .json or an .osim (imported once, the opensim extra); the same as "
+                        "--anthropometry opensim:MODEL; default: none")
+
+
+def _anthropometry(args) -> str:
+    """``--anthropometry``, or ``opensim:MODEL`` of ``--model`` (not both)."""
+    if args.model is None:
+        return args.anthropometry
+    if args.anthropometry != "gait2392":
+        raise HexoInputError(f"give --model or --anthropometry, not both (got --model {args.model} and "
+                             f"--anthropometry {args.anthropometry})")
+    return f"opensim:{args.model}"
 
 
 def _body_view(args) -> None:
@@ -323,7 +350,7 @@ def _body_view(args) -> None:
     from hexo_drake.models.whole_body import WholeBodyConfig
     from hexo_drake.visualization import whole_body_replay_html
 
-    config = WholeBodyConfig(anthropometry=args.anthropometry, cuff_kind=args.cuffs)
+    config = WholeBodyConfig(anthropometry=_anthropometry(args), cuff_kind=args.cuffs)
     path = whole_body_replay_html(load_subject(args.subject), Path(args.out), args.duration_s, config)
     print(f"wrote {path}")
 
@@ -335,7 +362,7 @@ def _body_urdf(args) -> None:
 
     subject = load_subject(args.subject)  # its name is a name, not a path (Subject)
     out_dir = check_output_dir(args.out_dir)
-    for name, text in whole_body_urdfs(subject, args.anthropometry).items():
+    for name, text in whole_body_urdfs(subject, _anthropometry(args)).items():
         path = out_dir / f"{name}_{subject.name}.urdf"
         write_text(path, text)
         print(f"wrote {path}")
@@ -357,14 +384,17 @@ def _body_id(args) -> None:
     print(f"wrote {out}: {len(table)} frames, model {model.description.name}; residuals (N, N·m): {residuals}")
 
 
-def _reproduce(args, schema, run) -> None:
-    """Load the scenario (or the defaults), check ``--out`` (:class:`~hexo_drake.io.results.ResultFolder`),
+def _reproduce(args, schema, run, adjust=None) -> None:
+    """Load the scenario (or the defaults), ``adjust(scenario)`` it (the command's own options), check ``--out``
+    (:class:`~hexo_drake.io.results.ResultFolder`),
     ``run(scenario, folder) -> summary lines`` (it writes the results into ``folder``, a temporary one
     that becomes ``--out`` whole once ``run`` returns), print the summary and the wall time."""
     from hexo_drake.config import load_typed
     from hexo_drake.io.results import ResultFolder
 
     scenario = load_typed(args.scenario, schema) if args.scenario else schema()
+    if adjust is not None:
+        scenario = adjust(scenario)
     start = time.perf_counter()
     with ResultFolder(args.out, overwrite=args.overwrite) as folder, _figure_formats(args), _progress_bar():
         lines = run(scenario, folder.path)
@@ -428,7 +458,12 @@ def _reproduce_knee(args) -> None:
         write_reproduction(out, scenario, frame, metrics, stages)
         return summary_lines(metrics, stages)
 
-    _reproduce(args, EmgKneeScenario, run)
+    def with_model(scenario):
+        if args.model is None:
+            return scenario
+        return dataclasses.replace(scenario, knee=dataclasses.replace(scenario.knee, model=args.model))
+
+    _reproduce(args, EmgKneeScenario, run, with_model)
 
 
 def _reproduce_uci(args) -> None:
@@ -450,7 +485,26 @@ def _reproduce_balance(args) -> None:
         write_reproduction(out, scenario, table, metrics)
         return summary_lines(metrics)
 
-    _reproduce(args, BalanceScenario, run)
+    def with_model(scenario):
+        if args.model is None:
+            return scenario
+        from hexo_drake.models.imported_segments import imported_human
+
+        imported_human(f"opensim:{args.model}")  # the model's own errors now, before any work
+        return dataclasses.replace(scenario, anthropometry=f"opensim:{args.model}")
+
+    _reproduce(args, BalanceScenario, run, with_model)
+
+
+def _reproduce_walking(args) -> None:
+    from hexo_drake.studies.walking import WalkingScenario, run_walking_study, summary_lines, write_reproduction
+
+    def run(scenario, out):
+        table, metrics, runs = run_walking_study(scenario, progress=_progress)
+        write_reproduction(out, scenario, table, metrics, runs)
+        return summary_lines(metrics)
+
+    _reproduce(args, WalkingScenario, run)
 
 
 class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -504,6 +558,11 @@ def _parser() -> argparse.ArgumentParser:
     simulate.add_argument("--overwrite", action="store_true", help="replace an existing results folder whole (default: refuse a non-empty --out)")
     simulate.add_argument("--format", default="png", help="figure formats, comma-separated, of png, pdf, svg")
     simulate.add_argument("--csv", action="store_true", help="also write timeseries.csv")
+    simulate.add_argument("--model", default=None,
+                          help="an OpenSim seated knee instead of the subject's knee on a fixed axis: "
+                               "gait2392_knee_seated (shipped), an imported .json or an .osim (imported once, the "
+                               "opensim extra); its knee coupled by splines in the inverse dynamics and the "
+                               "simulations (sets the scenario's model; default: the scenario's)")
     simulate.set_defaults(run=_knee_simulate)
 
     inverse = knee_commands.add_parser(
@@ -544,6 +603,10 @@ def _parser() -> argparse.ArgumentParser:
                          help="comma-separated knee flexion angles (deg)")
     muscles.add_argument("--hip-deg", type=float, default=90.0, help="hip flexion (deg; 90 = seated)")
     muscles.add_argument("--csv", action="store_true", help="print CSV instead of a text table")
+    muscles.add_argument("--model", default=None,
+                         help="an OpenSim model's own knee muscles instead of gait2392's scaled to --subject: a shipped "
+                              "name (gait2392_knee_seated, subject01), an imported .json or an .osim (imported once, "
+                              "the opensim extra); default: none")
     muscles.set_defaults(run=_knee_muscles)
 
     urdf = knee_commands.add_parser("urdf", help="write the seated knee + orthosis URDF of a subject",
@@ -551,6 +614,10 @@ def _parser() -> argparse.ArgumentParser:
     urdf.add_argument("--subject", default="borgonovi2021", help="named subject or subject YAML file")
     urdf.add_argument("--anthropometry", default="gait2392", choices=["gait2392", "de_leva"],
                         help="segment inertial parameters")
+    urdf.add_argument("--model", default=None,
+                      help="an OpenSim seated knee instead of --subject: gait2392_knee_seated (shipped), an imported "
+                           ".json or an .osim; its tree with the orthosis strapped to the tibia (the spline coupling "
+                           "of its knee lives in the model's JSON); default: none")
     urdf.add_argument("--out", required=True, help="output .urdf file")
     urdf.set_defaults(run=_urdf)
 
@@ -686,6 +753,9 @@ def _parser() -> argparse.ArgumentParser:
     knee_study.add_argument("--out", required=True, help="results folder")
     knee_study.add_argument("--overwrite", action="store_true", help="replace an existing results folder whole (default: refuse a non-empty --out)")
     knee_study.add_argument("--format", default="png", help="figure formats, comma-separated, of png, pdf, svg")
+    knee_study.add_argument("--model", default=None,
+                            help="an imported OpenSim model (shipped name, .json or .osim) whose coupled knee is the "
+                                 "subject's and the simulations' (default: the subject's fixed-axis knee)")
     knee_study.set_defaults(run=_reproduce_knee)
     uci_study = reproduce_commands.add_parser(
         "uci", help="the EMG-driven knee pipeline on real EMG (UCI lower-limb EMG data, seated recordings)",
@@ -711,7 +781,24 @@ def _parser() -> argparse.ArgumentParser:
     balance_study.add_argument("--out", required=True, help="results folder")
     balance_study.add_argument("--overwrite", action="store_true", help="replace an existing results folder whole (default: refuse a non-empty --out)")
     balance_study.add_argument("--format", default="png", help="figure formats, comma-separated, of png, pdf, svg")
+    balance_study.add_argument("--model", default=None,
+                               help="an OpenSim model as the human (the scenario's anthropometry opensim:MODEL): a "
+                                    "shipped name such as subject01, an imported .json or an .osim; the scenario's "
+                                    "subject must have its mass; default: the scenario's anthropometry")
     balance_study.set_defaults(run=_reproduce_balance)
+    walking_study = reproduce_commands.add_parser(
+        "walking", help="the recorded walking trial tracked on the whole-body human, without and with the exoskeleton",
+        description="OpenSim's subject01 walking trial (shipped) tracked on the whole-body human built from the "
+                    "imported subject01 model, on the discrete contact solver, without the exoskeleton, wearing it "
+                    "unpowered and with its gait-phase-timed hip/knee assistance; writes tracking, residual, "
+                    "stance-phase, GRF, heel-strike reset-map and joint-moment metrics (metrics.json), "
+                    "timeseries.parquet, fig_gait_cycle.png and HTML replays.")
+    walking_study.add_argument("--scenario", default=None, help="scenario YAML (default: built-in defaults; see "
+                                                                "experiments/walking.yaml)")
+    walking_study.add_argument("--out", required=True, help="results folder")
+    walking_study.add_argument("--overwrite", action="store_true", help="replace an existing results folder whole (default: refuse a non-empty --out)")
+    walking_study.add_argument("--format", default="png", help="figure formats, comma-separated, of png, pdf, svg")
+    walking_study.set_defaults(run=_reproduce_walking)
     for each in _parsers(parser):
         each.formatter_class = _HelpFormatter
     return parser

@@ -169,6 +169,7 @@ class EmgModel:
     angle_offset_deg: float
     delay_s: float = 0.0
     fit: FitReport | None = None
+    model: str | None = None
 
     def parameters(self) -> EmgModelParameters:
         return EmgModelParameters(tuple(self.alpha[m] for m in self.driven), self.shape_factor,
@@ -199,8 +200,9 @@ def load_calibration(path) -> EmgCalibration:
     return from_mapping(read_yaml_mapping(path, "calibrated subject"), EmgCalibration, str(path))
 
 
-def _nominal(subject: Subject, muscles: Sequence[str], hip_deg: float) -> MuscleSet:
-    return knee_muscles(subject, tuple(muscles), hip_deg)
+def _nominal(subject: Subject, muscles: Sequence[str], hip_deg: float, model: str | None = None) -> MuscleSet:
+    """The nominal knee muscles: gait2392's scaled to ``subject``, or the imported OpenSim ``model``'s own."""
+    return knee_muscles(subject, tuple(muscles), hip_deg, model=model)
 
 
 def calibrate_subject(subject: Subject, trials: Sequence[Recording], inverse: KneeInverseDynamics, *,
@@ -209,13 +211,14 @@ def calibrate_subject(subject: Subject, trials: Sequence[Recording], inverse: Kn
                       tendon: str = "elastic", processing: EmgProcessing = EmgProcessing(),
                       activation: ActivationParameters = ActivationParameters(),
                       spec: CalibrationSpec = CalibrationSpec(fit_angle_offset=True), rate_hz: float = 100.0,
-                      progress=lambda message: None) -> EmgCalibration:
+                      model: str | None = None, progress=lambda message: None) -> EmgCalibration:
     """Calibrate the subject's EMG-driven knee on ``trials`` (module doc): one visit, one goniometer zero
-    (started at the relaxed-posture estimate of :mod:`hexo_drake.goniometer`)."""
+    (started at the relaxed-posture estimate of :mod:`hexo_drake.goniometer`); with ``model``, an imported
+    OpenSim model's own muscles (``inverse`` should then be its coupled knee)."""
     if not trials:
         raise HexoInputError("calibration needs at least one trial")
     norm = normaliser(trials, mvc, processing=processing)
-    nominal = _nominal(subject, muscles, hip_deg)
+    nominal = _nominal(subject, muscles, hip_deg, model)
     segments, driven, channel_of_muscle = [], None, {}
     for trial in trials:
         try:
@@ -232,12 +235,12 @@ def calibrate_subject(subject: Subject, trials: Sequence[Recording], inverse: Kn
                                  f"{2 * EDGE_S + 1.0:g} s)")
         segments.append(segment_from_chain(chain, driven, t, trial.theta, trial.thetadot, trial.thetaddot,
                                            trial.external_Nm, rate_hz, t[0] + EDGE_S, t[-1] - EDGE_S))
-    model = _nominal(subject, driven, hip_deg)
-    _require_both_groups(", ".join(t.name for t in trials), model)
+    driven_muscles = _nominal(subject, driven, hip_deg, model)
+    _require_both_groups(", ".join(t.name for t in trials), driven_muscles)
     theta_all = np.concatenate([s.theta for s in segments])
-    offset0, _ = relaxed_posture_offset_rad(theta_all, inverse, model, tendon)
-    progress(f"calibrating {len(model.names)} muscles on {len(trials)} trial(s)")
-    result = calibrate(segments, rate_hz, model, activation, inverse, spec, tendon,
+    offset0, _ = relaxed_posture_offset_rad(theta_all, inverse, driven_muscles, tendon)
+    progress(f"calibrating {len(driven_muscles.names)} muscles on {len(trials)} trial(s)")
+    result = calibrate(segments, rate_hz, driven_muscles, activation, inverse, spec, tendon,
                        PEAK_R_SCALE if norm.method != "mvc" else None, {"visit": offset0})
     p = result.parameters
     full_map = {m: channel_of_muscle.get(m) for m in muscles}
@@ -246,7 +249,7 @@ def calibrate_subject(subject: Subject, trials: Sequence[Recording], inverse: Kn
         p.shape_factor, dict(zip(driven, p.r_scale)), dict(zip(GROUPS, p.fiber_length_scale)),
         dict(zip(GROUPS, p.tendon_slack_scale)), math.degrees(p.angle_offset_rad["visit"]), p.delay_s,
         FitReport([t.name for t in trials], result.rmse_before_Nm, result.rmse_after_Nm, result.r2_after,
-                  list(result.on_bounds), result.evaluations))
+                  list(result.on_bounds), result.evaluations), model)
     return EmgCalibration(subject, emg_model)
 
 
@@ -279,15 +282,17 @@ def _recording_torque(recording: Recording, subject: Subject, calibration: EmgMo
                      normaliser_: Normaliser | None = None, muscles: Sequence[str] = EMG_MUSCLES,
                      channel_map: Mapping[str, str | None] | None = None, hip_deg: float = 90.0,
                      tendon: str = "elastic", processing: EmgProcessing = EmgProcessing(),
-                     activation: ActivationParameters = ActivationParameters()) -> pd.DataFrame:
+                     activation: ActivationParameters = ActivationParameters(), model: str | None = None
+                     ) -> pd.DataFrame:
     """``time``, ``knee_torque_Nm`` (flexion positive), ``<muscle>_force_N``, ``<muscle>_activation`` of a
-    recording, with the calibrated model when given (its muscles, channels, R, α, A, lengths and
-    goniometer zero), else the nominal gait2392 model normalised by ``normaliser_`` (default: the
-    recording's own pseudo-MVC)."""
+    recording, with the calibrated model when given (its muscles, channels, R, α, A, lengths, goniometer
+    zero and OpenSim model), else the nominal model (gait2392's, or the imported ``model``'s muscles)
+    normalised by ``normaliser_`` (default: the recording's own pseudo-MVC)."""
     if calibration is not None:
         c = calibration
-        model = c.parameters().muscles(_nominal(subject, c.driven, c.hip_deg))
-        table = emg_to_knee_torque(recording.emg, recording.theta + math.radians(c.angle_offset_deg), model,
+        model = c.model
+        muscle_model = c.parameters().muscles(_nominal(subject, c.driven, c.hip_deg, model))
+        table = emg_to_knee_torque(recording.emg, recording.theta + math.radians(c.angle_offset_deg), muscle_model,
                                    knee_velocity_rad_s=recording.thetadot, channel_map=c.channel_map,
                                    processing=processing,
                                    activation=dataclasses.replace(activation, shape_factor=c.shape_factor),
@@ -296,13 +301,13 @@ def _recording_torque(recording: Recording, subject: Subject, calibration: EmgMo
         method = f"calibrated ({c.normalisation})"
     else:
         norm = normaliser_ or normaliser([recording], processing=processing)
-        table = emg_to_knee_torque(recording.emg, recording.theta, _nominal(subject, muscles, hip_deg),
+        table = emg_to_knee_torque(recording.emg, recording.theta, _nominal(subject, muscles, hip_deg, model),
                                    knee_velocity_rad_s=recording.thetadot, channel_map=channel_map,
                                    processing=processing, activation=activation,
                                    mvc_mV=_subset(norm.r_mV, recording), tendon=tendon)
         method = f"uncalibrated ({norm.method})"
     names = list(table.attrs["channel_of_muscle"])
-    _require_both_groups(recording.name, _nominal(subject, names, hip_deg))
+    _require_both_groups(recording.name, _nominal(subject, names, hip_deg, model))
     out = pd.DataFrame({"time": table.time_s, "knee_torque_Nm": table.tau_emg_Nm,
                         **{f"{m}_force_N": table[f"force_{m}_N"] for m in names},
                         **{f"{m}_activation": table[f"activation_{m}"] for m in names}})

@@ -111,3 +111,20 @@ def test_bad_inputs_name_the_file(tmp_path, capsys):
     assert "flexors.csv: no extensor" in capsys.readouterr().err
     with pytest.raises(HexoInputError, match="0-120"):
         recording_of("r", emg, knee_deg=150.0)
+
+
+def test_an_imported_model_gives_its_own_muscles_to_the_emg_torque():
+    """With ``model``, the forces are the imported OpenSim model's own muscles (unscaled gait2392 here) at the
+    recording's activations: Eqs. 4-7 evaluated independently on ``knee_muscles(model=...)``; they differ from
+    the subject-scaled muscles', so the model is really used."""
+    model = "gait2392_knee_seated"
+    effort = recording_of("extension", _isometric_effort("extension", 3), knee_deg=60.0)
+    with pytest.warns(UserWarning, match="pseudo-MVC"):
+        visit = normaliser([effort])
+    imported = recording_torque(effort, SUBJECT, normaliser_=visit, model=model)
+    scaled = recording_torque(effort, SUBJECT, normaliser_=visit)
+    k = 3 * 2000  # the held plateau
+    activation = np.array([imported[f"{m}_activation"].to_numpy()[k] for m in EMG_MUSCLES])
+    _, force, _ = HillModel(knee_muscles(SUBJECT, model=model), "elastic").evaluate(activation, math.radians(60.0), 0.0)
+    np.testing.assert_allclose([imported[f"{m}_force_N"].to_numpy()[k] for m in EMG_MUSCLES], force, rtol=1e-6)
+    assert abs(imported.knee_torque_Nm[k] - scaled.knee_torque_Nm[k]) > 1.0

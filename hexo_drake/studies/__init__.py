@@ -7,6 +7,7 @@ import pandas as pd
 
 from hexo_drake.studies.balance import BalanceScenario, run_balance_study
 from hexo_drake.studies.knee import KneeScenario, run_knee_study
+from hexo_drake.studies.walking import WalkingScenario, run_walking_sweep
 
 
 @dataclasses.dataclass(frozen=True)
@@ -23,4 +24,5 @@ class Study:
 STUDIES: dict[str, Study] = {
     "knee": Study(KneeScenario, run_knee_study, seed_fields=("measurement.seed",)),
     "balance": Study(BalanceScenario, run_balance_study, seed_fields=("seed",)),
+    "walking": Study(WalkingScenario, run_walking_sweep),
 }

@@ -1,0 +1,25 @@
+# Walking (issue 12): OpenSim's subject01 walking trial (shipped: hexo_drake/data/walking_subject01.json) tracked
+# on the whole-body human built from the imported subject01 model, without the exoskeleton, wearing it
+# unpowered (transparent: zero device torque) and with its gait-phase-timed hip/knee assistance. Every key
+# optional, checked strictly. See hexo_drake/studies/walking.py, hexo_drake/control/walking.py and
+# hexo_drake/control/gait_assistance.py. SI units: m, s, N, N·m, rad; the assistance's phases in % of the cycle.
+trial: subject01
+height_m: 1.80
+conditions: [no_device, transparent, phase_assist]
+gains:
+  joint_stiffness_Nm_per_rad: 20000.0
+  joint_damping_Nms_per_rad: 3000.0
+  residual_stiffness: [10000.0, 10000.0, 1000.0]
+  residual_damping: [1200.0, 1200.0, 75.0]
+assistance:
+  bumps:
+    - {joint: hip, start_pct: 0.0, end_pct: 30.0, peak_Nm: -10.0}
+    - {joint: hip, start_pct: 45.0, end_pct: 70.0, peak_Nm: 10.0}
+    - {joint: knee, start_pct: 0.0, end_pct: 20.0, peak_Nm: 8.0}
+  switch_threshold_N: 20.0
+  initial_stride_s: 1.1
+  debounce_s: 0.04
+time_step_s: 0.005
+cutoff_hz: 6.0
+platform_length_m: 8.0
+replay: true

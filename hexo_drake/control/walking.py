@@ -1,0 +1,409 @@
+"""Tracking a recorded walking trial on the whole-body plant (:mod:`hexo_drake.models.whole_body`, the human built
+from the imported OpenSim model the trial belongs to): the reference on the plant's coordinates, its inverse
+dynamics with the measured ground reactions (seed human_exoskeleton_multibody_balance Eq. 1 solved for the
+joint torques, :func:`hexo_drake.dynamics.inverse.inverse_dynamics_with_reactions`) and the controller that
+drives the plant along it.
+
+Reference (:func:`walking_reference`), from the trial's inverse kinematics:
+
+- coordinates low-pass filtered and differentiated as OpenSim's ID tool does
+  (:func:`hexo_drake.dynamics.gait_id.filtered_coordinates`, 6 Hz), evaluated every plant step;
+- treadmill to overground: the trial is on a treadmill (the pelvis moves < 6 cm while the stance foot travels
+  backward at the belt speed), so x is shifted by v_belt·t, v_belt the median speed of the single-support foot's
+  ankle (a Galilean change of frame: the dynamics are the same for a constant belt speed);
+- the whole body's HAT is one rigid body (pelvis + torso at the model's default lumbar angle) while the trial
+  bends the lumbar joint (−14…−26°): the HAT's pitch is chosen so that its COM lies in the direction, from the
+  hip centre, of the model's pelvis + torso COM at each frame; the hip angles take the pitch change so that the
+  thighs keep their recorded orientation (thigh = pitch + hip), knees and ankles are the trial's. Legs are then
+  the model's except for the pin knee (:mod:`hexo_drake.models.imported_segments`);
+- contact consistency (:func:`contact_consistent`): OpenSim's ground is the plate surface, but the rigid soles'
+  landmarks (not measured: gait2392's, carried on the model's foot) do not lie on it where the trial loads them —
+  the real foot bends at the toes (welded in this model) and its shoe is not the landmarks' — so, every step, the
+  pelvis height is chosen so that the loaded feet's lowest sole points sit, weighted by their measured load, at
+  the contact spheres' static penetration under body weight, and a loaded foot whose lowest point is still
+  deeper is rotated at the ankle (towards level) until it is not; both corrections are low-pass filtered at
+  6 Hz and reported (``height_correction_m``, ``ankle_correction_rad``). With the exoskeleton the human stands
+  on the foot plates: heights rise by their thickness.
+
+Controller (:class:`WalkingTracker`), every plant step k (the discrete plant samples its inputs at t_k):
+
+- joints: τ = τ_ID(t_k) − τ_passive(q_ref, v_ref) (feed-forward: the reference's inverse dynamics less the MTGs'
+  passive torque, which the plant adds itself at zero activation) through ``applied_generalized_force``, plus the
+  whole body's PD actuators (integrated implicitly by SAP) on the joint tracking errors (``human_desired_state``);
+  with the exoskeleton in transparent mode (zero device torque) τ_ID includes the device's own inverse dynamics,
+  which the human carries through the cuffs (:func:`reference_inverse_dynamics`);
+- pelvis: residual actuators on the floating base's three coordinates only, a PD on the pelvis tracking error
+  (explicit in the step), reported as ``pelvis_residual`` [F_x, F_z, M_pitch]. The ID residual is not fed
+  forward: the simulated ground reaction, not the measured one, carries the body.
+"""
+
+import dataclasses
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from hexo_drake.dynamics.gait_id import DEFAULT_CUTOFF_HZ, filtered_coordinates, opensim_lowpass_iir, opensim_pad
+from hexo_drake.dynamics.inverse import MeasuredReaction, inverse_dynamics_with_reactions
+from hexo_drake.errors import HexoInputError
+from hexo_drake.gait_events import STANCE_THRESHOLD_N
+from hexo_drake.io.reference_trial import ReferenceTrial
+from hexo_drake.models.imported_segments import imported_human
+from hexo_drake.models.opensim_import import load_model
+from hexo_drake.models.seated_knee import STANDARD_GRAVITY
+from hexo_drake.models.whole_body import BASE_JOINTS, HUMAN_JOINTS, PostureGains, WholeBody
+from hexo_drake.mtg import joint_torques, mtg_coefficients
+
+SIDES = {"r": "right", "l": "left"}
+HUMAN_COORDINATES = BASE_JOINTS + HUMAN_JOINTS
+"""The human's plant coordinates in the reference's column order."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TrackingGains:
+    """Feedback gains. ASSUMED, chosen on the shipped trial (``hexo reproduce walking`` reports what they reach):
+
+    - joints (hip, knee, ankle; the whole body's implicit PD actuators): 20 kN·m/rad and 3 kN·m·s/rad. Stiff
+      tracking: a 100 N·m feed-forward error (the ID's own residual is ≈ 20 % of the peak GRF) costs 0.3°; being
+      implicit in SAP's step, any stiffness is stable;
+    - pelvis residuals (x, z, pitch; explicit): 10 kN/m, 1 kN·m/rad, damping 1.2 kN·s/m and 75 N·m·s/rad — a 1 cm
+      or 1° drift costs 100 N or 17 N·m; stable while h·√(k/m) ≪ 1 (0.06 for the 72.6 kg body at 5 ms)."""
+
+    joint_stiffness_Nm_per_rad: float = 2.0e4
+    joint_damping_Nms_per_rad: float = 3.0e3
+    residual_stiffness: tuple[float, float, float] = (1.0e4, 1.0e4, 1.0e3)
+    residual_damping: tuple[float, float, float] = (1.2e3, 1.2e3, 75.0)
+
+    def __post_init__(self):
+        values = (self.joint_stiffness_Nm_per_rad, self.joint_damping_Nms_per_rad, *self.residual_stiffness,
+                  *self.residual_damping)
+        if any(not v >= 0 for v in values) or not self.joint_stiffness_Nm_per_rad > 0:
+            raise HexoInputError("tracking gains: joint_stiffness_Nm_per_rad must be > 0 and every other gain >= 0")
+
+    @property
+    def posture_gains(self) -> PostureGains:
+        """The whole body's joint PD gains (``WholeBodyConfig.human_posture_gains``)."""
+        return PostureGains((self.joint_stiffness_Nm_per_rad,) * 3, (self.joint_damping_Nms_per_rad,) * 3)
+
+
+@dataclasses.dataclass(frozen=True)
+class WalkingReference:
+    """The trial on the plant's human coordinates (:data:`HUMAN_COORDINATES`), one row per plant step."""
+
+    time_s: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    vdot: np.ndarray
+    force_N: dict[str, np.ndarray]
+    """side ('r', 'l') → samples × 2: the measured ground force on the foot, world x and z."""
+    cop_x_m: dict[str, np.ndarray]
+    """side → the measured centre of pressure's world x."""
+    belt_speed_m_per_s: float
+    height_correction_m: np.ndarray
+    """What was added to the pelvis height (per step) to put the loaded soles on the ground (module doc)."""
+    ankle_correction_rad: dict[str, np.ndarray]
+    """side → what was added to the ankle angle (per step) so that no loaded sole point is below the ground."""
+    body_weight_N: float
+
+
+def _pelvis_torso(model, human):
+    """(mass, [(body, mass, COM in body)]) of the model's bodies merged into the HAT."""
+    bodies = model.description.data["bodies"]
+    members = [(b, bodies[b]["mass_kg"], np.asarray(bodies[b]["com_m"], float)) for b in human.bodies["hat"]]
+    return sum(m for _, m, _ in members), members
+
+
+def plant_coordinates(trial: ReferenceTrial, q: np.ndarray, time_s: np.ndarray, wb: WholeBody,
+                      belt_speed: float) -> np.ndarray:
+    """The trial's OpenSim coordinates ``q`` (rows at ``time_s``) on ``wb``'s human coordinates (module doc: the
+    treadmill shifted to overground, the HAT's pitch, heights above the plate, before any contact correction)."""
+    hat_com_m = wb.plant.GetBodyByName("pelvis", wb.human).default_com()[[0, 2]]
+    model = load_model(trial.model)
+    human = imported_human(f"opensim:{trial.model}")
+    mass, members = _pelvis_torso(model, human)
+    index = {c: i for i, c in enumerate(model.coordinates)}
+    missing = [c for c in ("pelvis_tilt", *(f"{j}_{s}" for s in SIDES for j in ("hip_flexion", "knee_angle",
+                                                                                "ankle_angle"))) if c not in index]
+    if missing:
+        raise HexoInputError(f"{trial.path}: model {trial.model} lacks coordinates {missing}")
+    ordered = np.column_stack([q[:, trial.coordinates.index(c)] if c in trial.coordinates
+                               else np.full(len(q), model.description.data["coordinates"][c]["default"])
+                               for c in model.coordinates])
+    out = np.empty((len(q), len(HUMAN_COORDINATES)))
+    rest = np.arctan2(hat_com_m[1], hat_com_m[0])
+    for k, row in enumerate(ordered):
+        poses = model.body_poses(row)
+        hip = poses["femur_r"].translation()
+        com = sum(m * (poses[b] @ c) for b, m, c in members) / mass
+        pitch = np.arctan2(com[1] - hip[1], com[0] - hip[0]) - rest
+        shift = row[index["pelvis_tilt"]] - pitch
+        joints = []
+        for s in SIDES:
+            joints += [row[index[f"hip_flexion_{s}"]] + shift, row[index[f"knee_angle_{s}"]],
+                       row[index[f"ankle_angle_{s}"]]]
+        out[k] = [hip[0] + belt_speed * time_s[k], hip[1] - trial.plate_surface_y_m, pitch, *joints]
+    return out
+
+
+def _single_support(trial: ReferenceTrial, side: str, times: np.ndarray) -> np.ndarray:
+    other = "left" if side == "right" else "right"
+    mine = np.interp(times, trial.grf_time_s, trial.feet[side].force_N[:, 1])
+    theirs = np.interp(times, trial.grf_time_s, trial.feet[other].force_N[:, 1])
+    return (mine > STANCE_THRESHOLD_N) & (theirs <= STANCE_THRESHOLD_N)
+
+
+def _belt_speed(trial: ReferenceTrial) -> float:
+    """Median backward speed of the single-support foot's ankle (module doc)."""
+    model = load_model(trial.model)
+    q = np.column_stack([trial.coordinate(c) if c in trial.coordinates
+                         else np.full(len(trial.time_s), model.description.data["coordinates"][c]["default"])
+                         for c in model.coordinates])
+    poses = [model.body_poses(row) for row in q]
+    speeds = []
+    for side in SIDES.values():
+        x = np.array([pose[f"talus_{side[0]}"].translation()[0] for pose in poses])
+        mask = _single_support(trial, side, trial.time_s)
+        speeds.append(-np.gradient(x, trial.time_s)[mask])
+    speeds = np.concatenate(speeds)
+    if speeds.size == 0:
+        raise HexoInputError(f"{trial.path}: no single-support frame (one foot's vertical GRF above "
+                             f"{STANCE_THRESHOLD_N:g} N, the other's below): cannot tell the belt speed")
+    return float(np.median(speeds))
+
+
+def _sole_points(wb: WholeBody, side: str):
+    g = wb.geometry
+    frame = wb.plant.GetBodyByName(f"foot_{side}", wb.human).body_frame()
+    return frame, np.array([[g.heel_x_m, g.toe_x_m], [0.0, 0.0], [-g.ankle_height_m] * 2])
+
+
+def _set_human(wb: WholeBody, context, q: np.ndarray, v: np.ndarray | None = None) -> None:
+    plant = wb.plant
+    plant.SetPositions(context, wb.human, q)
+    if v is not None:
+        plant.SetVelocities(context, wb.human, v)
+
+
+def walking_reference(trial: ReferenceTrial, wb: WholeBody, cutoff_hz: float = DEFAULT_CUTOFF_HZ) -> WalkingReference:
+    """The trial on ``wb``'s human, sampled at the plant's time step (module doc). ``wb`` is built without or with
+    the exoskeleton (heights raised by its foot plates, :func:`on_foot_plates`)."""
+    plant = wb.plant
+    h = plant.time_step()
+    times = np.arange(trial.time_s[0], trial.time_s[-1] + h / 2, h)
+    times = times[times <= trial.time_s[-1] + 1e-9]
+    q_os, _, _ = filtered_coordinates(trial.time_s, trial.q, cutoff_hz, at_s=times)
+    belt = _belt_speed(trial)
+    q = plant_coordinates(trial, q_os, times, wb, belt)
+    weight = wb.subject.mass_kg * STANDARD_GRAVITY
+    depth = weight / (2 * wb.config.contact.point_stiffness_N_per_m)
+    load = {}
+    for s, side in SIDES.items():
+        force = np.interp(times, trial.grf_time_s, trial.feet[side].force_N[:, 1])
+        load[s] = np.where(force > STANCE_THRESHOLD_N, force, 0.0)
+    q, height, ankle = contact_consistent(wb, q, load, depth, 1.0 / h)
+    spline_q = _quintic(times, q)
+    v, vdot = spline_q(times, 1), spline_q(times, 2)
+    force, cop = {}, {}
+    for s, side in SIDES.items():
+        foot = trial.feet[side]
+        force[s] = np.column_stack([np.interp(times, trial.grf_time_s, foot.force_N[:, i]) for i in (0, 1)])
+        cop[s] = np.interp(times, trial.grf_time_s, foot.cop_x_m) + belt * times
+    return on_foot_plates(WalkingReference(times, q, v, vdot, force, cop, belt, height, ankle, weight), wb)
+
+
+def on_foot_plates(ref: WalkingReference, wb: WholeBody) -> WalkingReference:
+    """The human's reference ``ref`` for ``wb``: unchanged without an exoskeleton; with one the human stands on its
+    foot plates, so the pelvis rises by their thickness (the rest does not depend on the device, so one reference
+    of the human serves every condition of a study)."""
+    if wb.exo is None:
+        return ref
+    q = ref.q.copy()
+    q[:, 1] += wb.config.exo.foot_plate_thickness_m
+    return dataclasses.replace(ref, q=q)
+
+
+def _smooth(values: np.ndarray, rate_hz: float) -> np.ndarray:
+    """Zero-phase low-pass at the coordinates' cut-off (:data:`DEFAULT_CUTOFF_HZ`), OpenSim's filter."""
+    pad = len(values) // 2
+    return opensim_lowpass_iir(opensim_pad(values, pad)[:, None], 1.0 / rate_hz, DEFAULT_CUTOFF_HZ)[pad:-pad, 0]
+
+
+def contact_consistent(wb: WholeBody, q: np.ndarray, load: dict[str, np.ndarray], depth_m: float,
+                       rate_hz: float):
+    """The reference made consistent with the rigid soles (module doc): per step, the pelvis height that puts the
+    loaded feet's lowest sole points, weighted by ``load`` (side → N per step, 0 when unloaded), ``depth_m`` below
+    the ground, then, for a loaded foot whose lowest point is deeper, the ankle rotation towards level
+    (bisection) that lifts it to ``depth_m``; both low-pass filtered (6 Hz, zero phase). Returns (q, height
+    correction, side → ankle correction)."""
+    plant, context = wb.plant, wb.plant.CreateDefaultContext()
+    soles = {s: _sole_points(wb, s) for s in SIDES}
+
+    def lowest(s: str) -> float:
+        return float(plant.CalcPointsPositions(context, *soles[s], plant.world_frame())[2].min())
+
+    n = len(q)
+    height = np.full(n, np.nan)
+    for k in range(n):
+        _set_human(wb, context, q[k])
+        total = sum(load[s][k] for s in SIDES)
+        if total > 0:
+            height[k] = -sum(load[s][k] * lowest(s) for s in SIDES) / total - depth_m
+    known = np.isfinite(height)
+    if not known.any():
+        raise HexoInputError("walking reference: no step with a loaded foot")
+    height = _smooth(np.interp(np.arange(n), np.flatnonzero(known), height[known]), rate_hz)
+    out = q.copy()
+    out[:, 1] += height
+    ankles = {}
+    for s in SIDES:
+        column = HUMAN_COORDINATES.index(f"ankle_{s}")
+        correction = np.zeros(n)
+        for k in np.flatnonzero(load[s] > 0):
+            _set_human(wb, context, out[k])
+            if lowest(s) >= -depth_m:
+                continue
+            joint = plant.GetJointByName(f"ankle_{s}", wb.human)
+            heel, toe = plant.CalcPointsPositions(context, *soles[s], plant.world_frame()).T
+            flat = -np.arctan2(toe[2] - heel[2], toe[0] - heel[0])  # the ankle rotation that levels the sole
+
+            def depth_after(delta):
+                joint.set_angle(context, out[k, column] + delta)
+                return lowest(s) + depth_m
+
+            if depth_after(flat) < 0:  # the whole sole is too low: level it, the height takes the rest
+                correction[k] = flat
+                continue
+            lo, hi = 0.0, flat  # the lowest point rises monotonically from 0 to the level angle
+            for _ in range(40):
+                mid = (lo + hi) / 2
+                lo, hi = (mid, hi) if depth_after(mid) < 0 else (lo, mid)
+            correction[k] = (lo + hi) / 2
+        correction = _smooth(correction, rate_hz)
+        out[:, column] += correction
+        ankles[s] = correction
+    return out, height, ankles
+
+
+def _quintic(times: np.ndarray, y: np.ndarray):
+    from scipy.interpolate import make_interp_spline
+
+    return make_interp_spline(times, y, k=5, axis=0)
+
+
+def reference_inverse_dynamics(wb: WholeBody, ref: WalkingReference) -> np.ndarray:
+    """τ over the reference (rows: plant steps; columns :data:`HUMAN_COORDINATES`; the three base columns are the
+    ID residuals) of the human with the measured ground reactions at their centres of pressure. With the
+    exoskeleton moving with the human (its joints and base at the human's), its own inverse dynamics is added
+    (transparent mode: the human carries it through the cuffs): the ground holds the device up through its foot
+    plates with m_e(a_COM − g), shared between the feet as the measured vertical GRF and applied at the measured
+    COPs, and the device's generalized forces join the human's coordinate by coordinate."""
+    plant = wb.plant
+    context = plant.CreateDefaultContext()
+    n = len(ref.time_s)
+    instances = [wb.human] + ([wb.exo] if wb.exo is not None else [])
+    full = [np.empty((n, plant.num_positions())), np.empty((n, plant.num_velocities())),
+            np.empty((n, plant.num_velocities()))]
+    for k in range(n):
+        for instance in instances:
+            plant.SetPositions(context, instance, ref.q[k])
+            plant.SetVelocities(context, instance, ref.v[k])
+        full[0][k], full[1][k] = plant.GetPositions(context), plant.GetVelocities(context)
+        for instance in instances:
+            plant.SetVelocities(context, instance, ref.vdot[k])
+        full[2][k] = plant.GetVelocities(context)
+    total = sum(ref.force_N[s][:, 1] for s in SIDES)
+    share = {s: np.divide(ref.force_N[s][:, 1], total, out=np.zeros(n), where=total > 0) for s in SIDES}
+    device = None
+    if wb.exo is not None:
+        com = np.empty((n, 3))
+        for k in range(n):
+            plant.SetPositions(context, full[0][k])
+            com[k] = plant.CalcCenterOfMassPositionInWorld(context, [wb.exo])
+        mass = plant.CalcTotalMass(context, [wb.exo])
+        device = mass * (_quintic(ref.time_s, com)(ref.time_s, 2) + [0.0, 0.0, STANDARD_GRAVITY])
+    reactions = []
+    for s in SIDES:
+        cop = np.column_stack([ref.cop_x_m[s], np.zeros(n), np.zeros(n)])
+        force = np.column_stack([ref.force_N[s][:, 0], np.zeros(n), ref.force_N[s][:, 1]])
+        reactions.append(MeasuredReaction(f"foot_{s}", cop, force))
+        if device is not None:
+            reactions.append(MeasuredReaction(f"exo_foot_{s}", cop, share[s][:, None] * device))
+    tau = inverse_dynamics_with_reactions(plant, *full, tuple(reactions))
+    out = tau[:, [_velocity_index(wb, name, wb.human) for name in HUMAN_COORDINATES]]
+    if wb.exo is not None:
+        out += tau[:, [_velocity_index(wb, "exo_" + name, wb.exo) for name in HUMAN_COORDINATES]]
+    return out
+
+
+def foot_bodies(wb: WholeBody, side: str) -> tuple:
+    """The bodies whose contact with the ground is the foot ``side``'s: the human's foot, or with an exoskeleton
+    its foot plate (the human foot stands on it)."""
+    name, instance = (f"foot_{side}", wb.human) if wb.exo is None else (f"exo_foot_{side}", wb.exo)
+    return (wb.plant.GetBodyByName(name, instance).index(),)
+
+
+def _velocity_index(wb: WholeBody, name: str, instance) -> int:
+    return wb.plant.GetJointByName(name, instance).velocity_start()
+
+
+class WalkingTracker(LeafSystem):
+    """The walking controller (module doc). Input ``plant_state``; outputs ``generalized_force`` (for the plant's
+    ``applied_generalized_force``: joint feed-forward and pelvis residuals), ``human_desired_state`` (q_ref, v_ref
+    of the human joints, for the PD actuators) and ``pelvis_residual`` (3: N, N, N·m)."""
+
+    def __init__(self, wb: WholeBody, ref: WalkingReference, tau_ff: np.ndarray, gains: TrackingGains):
+        super().__init__()
+        plant = wb.plant
+        self._h, self._t0, self._n = plant.time_step(), ref.time_s[0], len(ref.time_s)
+        coefficients = mtg_coefficients(wb.subject, wb.config.mtg)
+        zero = np.zeros(len(HUMAN_JOINTS))
+        self._joint_ff = tau_ff[:, 3:] - joint_torques(coefficients, zero, zero, ref.q[:, 3:], ref.v[:, 3:])
+        self._q, self._v = ref.q, ref.v
+        self._kp, self._kd = np.asarray(gains.residual_stiffness), np.asarray(gains.residual_damping)
+        self._nv = plant.num_velocities()
+        self._base_q = [plant.GetJointByName(n, wb.human).position_start() for n in BASE_JOINTS]
+        self._base_v = [plant.num_positions() + _velocity_index(wb, n, wb.human) for n in BASE_JOINTS]
+        self._base_f = [_velocity_index(wb, n, wb.human) for n in BASE_JOINTS]
+        self._joint_f = [_velocity_index(wb, n, wb.human) for n in HUMAN_JOINTS]
+        # per-step tables, so that a step's outputs are a row (plus the residual from the state)
+        self._force = np.zeros((self._n, self._nv))
+        self._force[:, self._joint_f] = self._joint_ff
+        self._desired = np.hstack([ref.q[:, 3:], ref.v[:, 3:]])
+        self._state = self.DeclareVectorInputPort("plant_state", plant.num_multibody_states())
+        self.DeclareVectorOutputPort("generalized_force", self._nv, self._calc_force,
+                                     prerequisites_of_calc={self._state.ticket()})
+        self.DeclareVectorOutputPort("human_desired_state", 2 * len(HUMAN_JOINTS), self._calc_desired,
+                                     prerequisites_of_calc={self.time_ticket()})
+        self.DeclareVectorOutputPort("pelvis_residual", 3, self._calc_residual,
+                                     prerequisites_of_calc={self._state.ticket()})
+
+    def _index(self, context) -> int:
+        k = round((context.get_time() - self._t0) / self._h)
+        return 0 if k < 0 else (k if k < self._n else self._n - 1)
+
+    @property
+    def joint_feedforward(self) -> np.ndarray:
+        """τ_ID − τ_passive per reference step (columns :data:`HUMAN_JOINTS`), what ``generalized_force`` applies
+        to the joints."""
+        return self._joint_ff
+
+    def pelvis_residuals(self, steps, plant_states: np.ndarray) -> np.ndarray:
+        """The residuals [F_x, F_z, M_pitch] at reference steps ``steps`` (int or array) for plant states (rows
+        [q; v]): what ``pelvis_residual`` outputs there, so a run's log yields them afterwards."""
+        x = np.asarray(plant_states)
+        return (self._kp * (self._q[steps, :3] - x[..., self._base_q])
+                + self._kd * (self._v[steps, :3] - x[..., self._base_v]))
+
+    def _residual(self, context) -> np.ndarray:
+        return self.pelvis_residuals(self._index(context), self._state.Eval(context))
+
+    def _calc_force(self, context, output: BasicVector):
+        k = self._index(context)
+        tau = self._force[k].copy()
+        tau[self._base_f] = self.pelvis_residuals(k, self._state.Eval(context))
+        output.SetFromVector(tau)
+
+    def _calc_residual(self, context, output: BasicVector):
+        output.SetFromVector(self._residual(context))
+
+    def _calc_desired(self, context, output: BasicVector):
+        output.SetFromVector(self._desired[self._index(context)])

@@ -1,0 +1,598 @@
+"""Walking in the exoskeleton (issue 12, walking part): the whole-body human built from the imported OpenSim
+model of a recorded trial (``opensim:subject01``) walks the trial on the discrete contact solver, tracked as
+:mod:`hexo_drake.control.walking` says, without and with the Exo-H3-like exoskeleton strapped on by its cuffs:
+transparent (zero device torque) and with the gait-phase-timed hip/knee assistance the device times from its own
+foot switches (:mod:`hexo_drake.control.gait_assistance`).
+
+Each condition reports (``metrics.json``):
+
+- joint-angle tracking: RMSE per joint over the trial, against the tracked reference and against the trial's
+  own inverse kinematics (the reference before its contact corrections), and over a 100-point gait cycle
+  (right heel strike to the next, from the measured GRF);
+- pelvis residuals: peak |F_x|, |F_z| (N) and |M| (N·m), the forces as % of the peak measured GRF; the
+  reference's own ID residuals (the trial's inconsistency with the model) beside them;
+- stance phases: heel strikes and toe-offs from the simulated per-foot vertical contact force
+  (:func:`hexo_drake.gait_events.stance_phases`, 20 N) against those of the GRF file, matched event by event,
+  plus any extra simulated contact (a scuff);
+- vertical GRF: RMS difference from the measured, per foot and summed, as % body weight (with the device: the
+  measured scaled by the worn mass over the subject's, the device's weight shared as the subject's);
+- the impact reset map (seed Eqs. 3-4, :mod:`hexo_drake.dynamics.impacts`) at each simulated heel strike against
+  the contact solver's velocity jump (:func:`heel_strike_impacts`);
+- the human joint moments' RMS (over the trial, and over the gait cycle, on which the change with the device worn
+  unpowered and with the assistance is reported in %), the device's torques and the peak cuff force.
+
+Bad input: a reference trial with no heel strike is one error before anything runs.
+"""
+
+import dataclasses
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from hexo_drake.control.gait_assistance import GaitAssistanceParameters, GaitPhaseAssistance
+from hexo_drake.control.walking import (HUMAN_COORDINATES, SIDES, TrackingGains, WalkingReference, WalkingTracker,
+                                        foot_bodies, on_foot_plates, plant_coordinates, reference_inverse_dynamics,
+                                        walking_reference)
+from hexo_drake.dynamics.gait_id import DEFAULT_CUTOFF_HZ
+from hexo_drake.dynamics.impacts import constraint_jacobian, impact_impulse
+from hexo_drake.errors import HexoInputError
+from hexo_drake.gait_events import stance_phases, trial_stance_phases
+from hexo_drake.io.reference_trial import ReferenceTrial, load_reference_trial
+from hexo_drake.models.ground import ContactParameters, PlatformParameters
+from hexo_drake.models.imported_segments import imported_human
+from hexo_drake.models.subject import Subject
+from hexo_drake.models.whole_body import (EXO_JOINTS, HUMAN_JOINTS, ExoParameters, WholeBody, WholeBodyConfig,
+                                          build_whole_body)
+
+CONDITIONS = ("no_device", "transparent", "phase_assist")
+"""Without the exoskeleton, wearing it with zero device torque, and with its gait-phase-timed hip/knee assistance
+(:mod:`hexo_drake.control.gait_assistance`)."""
+STRIKE_MATCH_S = 0.1
+"""A simulated first contact is a heel strike when a measured one of the same foot is this close (ASSUMED: a
+tenth of a second, twice the worst timing error seen on the shipped trial)."""
+RIGID_CONTACT = ContactParameters(point_stiffness_N_per_m=1.0e9, dissipation_s_per_m=50.0)
+"""The contact of the reset map's check: stiff enough for SAP's near-rigid regime at 0.1 ms (its penetration
+under an impact is then set by the step, not by the stiffness), dissipative (plastic, as Eq. 4)."""
+RIGID_STEP_S = 1.0e-4
+RIGID_MAX_STEPS = 200
+"""20 ms at most for the rigid contact to stop a heel."""
+RIGID_TOUCH_M = 1.0e-3
+"""A sole point within 1 mm of the lowest one touches at the strike (a flat foot strikes with both)."""
+STOPPED_FRACTION = 0.05
+"""A heel has stopped when its descent speed is below 5 % of its speed at contact (ASSUMED)."""
+FREE_BEFORE_STRIKE_S = 0.05
+"""A foot's contact is a heel strike when the foot has had no contact for at least this long before."""
+
+
+@dataclasses.dataclass(frozen=True)
+class WalkingScenario:
+    """Everything the walking study depends on (``experiments/walking.yaml``). The subject is the trial's model
+    (its mass); its stature is not in the model: ``height_m`` ASSUMED 1.80 m (gait2392's; it scales only the
+    MTGs, whose passive torques the controller feeds forward)."""
+
+    trial: str = "subject01"
+    height_m: float = 1.80
+    conditions: list[str] = dataclasses.field(default_factory=lambda: list(CONDITIONS))
+    gains: TrackingGains = TrackingGains()
+    assistance: GaitAssistanceParameters = GaitAssistanceParameters()
+    time_step_s: float = 0.005
+    cutoff_hz: float = DEFAULT_CUTOFF_HZ
+    platform_length_m: float = 8.0
+    """The walkway (the whole body's platform, still): long enough for the trial's 2.8 m overground."""
+    replay: bool = True
+
+    def __post_init__(self):
+        unknown = [c for c in self.conditions if c not in CONDITIONS]
+        if unknown or not self.conditions:
+            raise HexoInputError(f"walking: conditions must be a non-empty list of {list(CONDITIONS)}, got "
+                                 f"{self.conditions}")
+        if not 1.0 <= self.height_m <= 2.3:
+            raise HexoInputError(f"walking: height_m must be in [1.0, 2.3] m, got {self.height_m}")
+        if not 0 < self.time_step_s <= 0.01:
+            raise HexoInputError(f"walking: time_step_s must be in (0, 0.01] s, got {self.time_step_s}")
+        if not self.platform_length_m > 0:
+            raise HexoInputError(f"walking: platform_length_m must be > 0, got {self.platform_length_m}")
+
+
+@dataclasses.dataclass
+class WalkingRun:
+    """One condition's simulation, one row per plant step."""
+
+    condition: str
+    wb: WholeBody
+    reference: WalkingReference
+    tau_reference: np.ndarray
+    time_s: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    """full plant positions and velocities."""
+    q: np.ndarray
+    v: np.ndarray
+    """the human's (columns :data:`HUMAN_COORDINATES`)."""
+    load_N: dict[str, np.ndarray]
+    contacts: dict[str, list]
+    """side → per step a list of (point in world, force on the foot in world) of its ground contacts."""
+    residual: np.ndarray
+    joint_moment_Nm: np.ndarray
+    """the human's joint torques (PD actuators, MTG passive and feed-forward), columns :data:`HUMAN_JOINTS`."""
+    cuff_force_N: np.ndarray | None
+    device_torque_Nm: np.ndarray | None
+    """the device's joint torques (its actuators' output, friction included), columns :data:`EXO_JOINTS`."""
+    assistance: np.ndarray | None
+    """with the gait-phase-timed assistance: per step each leg's estimated gait phase (2) then the command (6)."""
+    wall_s: float
+    cpu_s: float
+    """the simulation loop's wall and CPU time (s)."""
+
+
+def subject_of(trial: ReferenceTrial, height_m: float) -> Subject:
+    human = imported_human(f"opensim:{trial.model}")
+    return Subject(name=trial.model, mass_kg=round(human.total_mass_kg, 6), height_m=height_m, sex="male")
+
+
+def whole_body(scenario: WalkingScenario, trial: ReferenceTrial, condition: str) -> WholeBody:
+    config = WholeBodyConfig(anthropometry=f"opensim:{trial.model}",
+                             exo=None if condition == "no_device" else ExoParameters(),
+                             platform=PlatformParameters(length_m=scenario.platform_length_m),
+                             human_posture_gains=scenario.gains.posture_gains, time_step_s=scenario.time_step_s)
+    return build_whole_body(subject_of(trial, scenario.height_m), config)
+
+
+def simulate_walking(scenario: WalkingScenario, trial: ReferenceTrial, condition: str,
+                     reference: WalkingReference | None = None) -> WalkingRun:
+    """Build, initialise on the reference's first step (device joints and base at the human's) and run one
+    condition over the trial, recording every plant step. ``reference``: the human's reference of this trial and
+    scenario (:func:`~hexo_drake.control.walking.walking_reference` without the device), computed when not given."""
+    wb = whole_body(scenario, trial, condition)
+    ref = walking_reference(trial, wb, scenario.cutoff_hz) if reference is None else on_foot_plates(reference, wb)
+    tau = reference_inverse_dynamics(wb, ref)
+    builder = DiagramBuilder()
+    d = builder.AddSystem(wb.diagram)
+    tracker = builder.AddNamedSystem("walking_tracker", WalkingTracker(wb, ref, tau, scenario.gains))
+    builder.Connect(d.GetOutputPort("plant_state"), tracker.GetInputPort("plant_state"))
+    builder.Connect(tracker.GetOutputPort("generalized_force"), d.GetInputPort("applied_generalized_force"))
+    builder.Connect(tracker.GetOutputPort("human_desired_state"), d.GetInputPort("human_desired_state"))
+    inputs = {"activation": 2 * len(HUMAN_JOINTS), "platform_desired_state": 2}
+    if condition == "transparent":
+        inputs["exo_command"] = len(EXO_JOINTS)
+    if condition == "phase_assist":
+        plant = wb.plant
+        assistance = builder.AddNamedSystem("gait_phase_assistance", GaitPhaseAssistance(
+            scenario.assistance, {s: int(b[0]) for s, b in ((s, foot_bodies(wb, s)) for s in SIDES)},
+            int(plant.GetBodyByName("platform", wb.platform).index()), plant.time_step()))
+        builder.Connect(d.GetOutputPort("contact_results"), assistance.GetInputPort("contact_results"))
+        builder.Connect(assistance.GetOutputPort("command"), d.GetInputPort("exo_command"))
+    for name, size in inputs.items():
+        builder.Connect(builder.AddSystem(ConstantVectorSource(np.zeros(size))).get_output_port(), d.GetInputPort(name))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    plant = wb.plant
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    for instance in (wb.human, wb.exo):
+        if instance is not None:
+            plant.SetPositions(plant_context, instance, ref.q[0])
+            plant.SetVelocities(plant_context, instance, ref.v[0])
+    context.SetTime(ref.time_s[0])
+    simulator.Initialize()
+    ground = plant.GetBodyByName("platform", wb.platform).index()
+    feet = {s: set(foot_bodies(wb, s)) for s in SIDES}
+    all_feet = set().union(*feet.values())
+    wb_context = wb.diagram.GetMyContextFromRoot(context)
+    actuation = plant.get_net_actuation_output_port(wb.human)
+    ports = {name: wb.diagram.GetOutputPort(name) for name in ("exo_torque", "cuff_forces")
+             if wb.exo is not None and wb.diagram.HasOutputPort(name)}
+    if condition == "phase_assist":
+        assistance_context = assistance.GetMyContextFromRoot(context)
+        phase_port, command_port = assistance.GetOutputPort("phase"), assistance.GetOutputPort("command")
+    rows = {"positions": [], "velocities": [], "moment": [], "cuff": [], "device": [], "assistance": []}
+    contacts = {s: [] for s in SIDES}
+    start, cpu = time.perf_counter(), time.process_time()
+    # per step only what the plant holds; the residuals, the human's coordinates and the joint feed-forward are
+    # functions of the logged state and the step index, taken from the log afterwards
+    for k, t in enumerate(ref.time_s):
+        if k:
+            simulator.AdvanceTo(t)
+        rows["positions"].append(plant.GetPositions(plant_context))
+        rows["velocities"].append(plant.GetVelocities(plant_context))
+        rows["moment"].append(actuation.Eval(plant_context).copy())
+        if condition == "phase_assist":
+            rows["assistance"].append(np.r_[phase_port.Eval(assistance_context), command_port.Eval(assistance_context)])
+        if "exo_torque" in ports:
+            rows["device"].append(ports["exo_torque"].Eval(wb_context).copy())
+        if "cuff_forces" in ports:
+            rows["cuff"].append(ports["cuff_forces"].Eval(wb_context).copy())
+        step = _contacts(plant, plant_context, ground, all_feet)
+        for s in SIDES:
+            contacts[s].append([c for c in step if c[2] in feet[s]])
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
+    positions, velocities = np.array(rows["positions"]), np.array(rows["velocities"])
+    q_index = plant.GetPositionsFromArray(wb.human, np.arange(plant.num_positions(), dtype=float)).astype(int)
+    v_index = plant.GetVelocitiesFromArray(wb.human, np.arange(plant.num_velocities(), dtype=float)).astype(int)
+    steps = np.arange(len(ref.time_s))
+    residual = tracker.pelvis_residuals(steps, np.hstack([positions, velocities]))
+    load = {s: np.array([sum(f[2] for _, f, _ in step) for step in contacts[s]]) for s in SIDES}
+    return WalkingRun(condition, wb, ref, tau, ref.time_s, positions, velocities, positions[:, q_index],
+                      velocities[:, v_index], load, contacts, residual,
+                      np.array(rows["moment"]) + tracker.joint_feedforward,
+                      np.array(rows["cuff"]) if rows["cuff"] else None,
+                      np.array(rows["device"]) if rows["device"] else None,
+                      np.array(rows["assistance"]) if rows["assistance"] else None, wall, cpu)
+
+
+def _contacts(plant, context, ground, bodies) -> list:
+    """(point in world, force on the body in world, body index) of each point contact between ``ground`` and
+    ``bodies`` that the plant reports at ``context``: those of the discrete step that ended there (its contact
+    results are sampled)."""
+    results = plant.get_contact_results_output_port().Eval(context)
+    out = []
+    for i in range(results.num_point_pair_contacts()):
+        info = results.point_pair_contact_info(i)
+        a, b = info.bodyA_index(), info.bodyB_index()
+        if ground in (a, b) and (b if a == ground else a) in bodies:
+            out.append((info.contact_point().copy(), info.contact_force() * (1.0 if a == ground else -1.0),
+                        b if a == ground else a))
+    return out
+
+
+def _point_jacobian(plant, context, body, p_W) -> tuple:
+    frame = plant.get_body(body).body_frame()
+    p_B = plant.CalcRelativeTransform(context, plant.world_frame(), frame).inverse() @ p_W
+    return frame, p_B, plant.CalcJacobianTranslationalVelocity(context, JacobianWrtVariable.kV, frame, p_B,
+                                                               plant.world_frame(), plant.world_frame())
+
+
+def heel_strike_impacts(run: WalkingRun, measured_strikes: dict[str, list[float]]) -> list[dict]:
+    """The reset map (seed Eqs. 3-4) at each simulated heel strike against the contact solver's velocity jump.
+
+    A heel strike: a foot's first ground contact after ≥ 50 ms without, within :data:`STRIKE_MATCH_S` of a measured
+    heel strike of that foot (``measured_strikes``: side → times; a scuff of the swing foot is not one). From the
+    recorded state at the start of the first step with contact, lowered by the remaining gap so that the foot's
+    lowest sole point just touches (Eq. 3: positions do not jump), two velocity jumps on the same plant with the
+    striking foot the only one that can touch the ground (the trailing foot, still loaded, would be a second,
+    persisting constraint):
+
+    - Eq. 4, the impulse of :func:`hexo_drake.dynamics.impacts.impact_impulse` on the foot's points that touch
+      (x and z stopped; the joints free);
+    - the discrete contact solver's in its rigid limit: the same plant with :data:`RIGID_CONTACT` (stiffness
+      1e9 N/m, SAP's near-rigid regime) stepped at :data:`RIGID_STEP_S` (0.1 ms) from that state until the foot's
+      contact points stop descending (below 5 % of the approach speed), the jump taken as M⁻¹ Σ Jᵀ f h of the
+      contact forces it applied (gravity and actuation over the steps excluded). Without the joint PD: Eq. 4's
+      impact is instantaneous, so forces finite in the velocities do no impulse, but the walking PD's damping
+      (3 kN·m·s/rad on joints of ≈ 0.1 kg·m²) acts within 0.1 ms and would hold the joints through the impact.
+
+    The walking simulation's own contact (3e5 N/m per sphere at 5 ms steps) stops a heel over ≈ 30 ms while the leg
+    takes the body's weight: that is a loading, not an impact, and it is not what Eq. 4 describes; its duration is
+    reported (``compliant_stop_s``). Evaluated without the device: the compliant cuffs transmit no impulse in
+    Eq. 4's limit, so the device's foot plate would stop alone. Differences relative to the solver's jump in the
+    kinetic-energy norm ‖Δv_Eq4 − Δv_solver‖_M / ‖Δv_solver‖_M."""
+    if run.wb.exo is not None:
+        return []
+    rigid = build_whole_body(run.wb.subject, dataclasses.replace(
+        run.wb.config, contact=RIGID_CONTACT, time_step_s=RIGID_STEP_S, human_posture_gains=None))
+    plant, diagram = rigid.plant, rigid.diagram
+    platform = plant.GetBodyByName("platform", rigid.platform)
+    ground = platform.index()
+    g = rigid.geometry
+    h_walk = run.wb.plant.time_step()
+    free_steps = int(round(FREE_BEFORE_STRIKE_S / h_walk))
+    out = []
+    for side in SIDES:
+        foot = plant.GetBodyByName(f"foot_{side}", rigid.human)
+        other = plant.GetBodyByName(f"foot_{'l' if side == 'r' else 'r'}", rigid.human)
+        touching = np.array([bool(step) for step in run.contacts[side]])
+        for k in range(free_steps, len(touching)):
+            if not touching[k] or touching[k - free_steps:k].any():
+                continue
+            if not any(abs(run.time_s[k] - t) <= STRIKE_MATCH_S for t in measured_strikes[SIDES[side]]):
+                continue
+            q, v = run.q[k - 1].copy(), run.v[k - 1].copy()
+            context = diagram.CreateDefaultContext()
+            plant_context = plant.GetMyMutableContextFromRoot(context)
+            diagram.GetInputPort("activation").FixValue(context, np.zeros(2 * len(HUMAN_JOINTS)))
+            diagram.GetInputPort("platform_desired_state").FixValue(context, np.zeros(2))
+            rigid.scene_graph.collision_filter_manager(rigid.scene_graph.GetMyMutableContextFromRoot(context)).Apply(
+                CollisionFilterDeclaration().ExcludeBetween(
+                    GeometrySet(plant.GetCollisionGeometriesForBody(platform)),
+                    GeometrySet(plant.GetCollisionGeometriesForBody(other))))
+            plant.SetPositions(plant_context, rigid.human, q)
+            points = plant.CalcPointsPositions(plant_context, foot.body_frame(),
+                                               np.array([[g.heel_x_m, g.toe_x_m], [0.0, 0.0], [-g.ankle_height_m] * 2]),
+                                               plant.world_frame())
+            q[1] -= points[2].min()
+            plant.SetPositions(plant_context, rigid.human, q)
+            plant.SetVelocities(plant_context, rigid.human, v)
+            v_minus = plant.GetVelocities(plant_context).copy()
+            M = plant.CalcMassMatrix(plant_context)
+            lowest = int(np.argmin(points[2]))
+            constrained = [(foot.body_frame(), np.array([(g.heel_x_m, g.toe_x_m)[i], 0.0, -g.ankle_height_m]))
+                           for i in range(2) if points[2, i] - points[2].min() < RIGID_TOUCH_M]
+            J = constraint_jacobian(plant, plant_context, constrained, "sagittal")
+            eq4 = np.linalg.solve(M, J.T @ impact_impulse(M, J, v_minus))
+            approach = (J @ v_minus)[1] if lowest == 0 or len(constrained) == 1 else (J @ v_minus)[1::2].min()
+            simulator = Simulator(diagram, context)
+            impulse, steps = np.zeros(plant.num_velocities()), 0
+            while steps < RIGID_MAX_STEPS:
+                steps += 1
+                simulator.AdvanceTo(steps * RIGID_STEP_S)
+                contacts = _contacts(plant, plant_context, ground, {foot.index()})  # those of the step just taken
+                speeds = []
+                for p, f, body in contacts:
+                    J_p = _point_jacobian(plant, plant_context, body, p)[2]
+                    impulse += J_p.T @ f * RIGID_STEP_S
+                    speeds.append((J_p @ plant.GetVelocities(plant_context))[2])
+                if contacts and min(speeds) >= STOPPED_FRACTION * approach:
+                    break
+            solver = np.linalg.solve(M, impulse)
+            e = eq4 - solver
+            stop = next((j for j in range(k, len(touching)) if _descent(run, side, j) >= STOPPED_FRACTION * approach),
+                        len(touching) - 1)
+            out.append({"foot": SIDES[side], "time_s": float(run.time_s[k]), "points": len(constrained),
+                        "approach_speed_m_per_s": float(-approach), "rigid_stop_s": steps * RIGID_STEP_S,
+                        "compliant_stop_s": float((stop - k + 1) * h_walk),
+                        "energy_loss_eq4_J": float(0.5 * (v_minus @ M @ v_minus - (v_minus + eq4) @ M @ (v_minus + eq4))),
+                        "energy_loss_solver_J": float(0.5 * (v_minus @ M @ v_minus
+                                                              - (v_minus + solver) @ M @ (v_minus + solver))),
+                        "difference": float(math.sqrt(e @ M @ e / (solver @ M @ solver)))})
+    return sorted(out, key=lambda e: e["time_s"])
+
+
+def _descent(run: WalkingRun, side: str, k: int) -> float:
+    """The vertical velocity (m/s) of the slowest-descending ground contact point of the foot at step k of the
+    walking run (0 without contact)."""
+    plant = run.wb.plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, run.positions[k])
+    speeds = [(_point_jacobian(plant, context, body, p)[2] @ run.velocities[k])[2] for p, _, body in run.contacts[side][k]]
+    return min(speeds) if speeds else 0.0
+
+
+def _events(phases) -> dict[str, list[float]]:
+    return {"heel_strike": [p.heel_strike_s for p in phases if np.isfinite(p.heel_strike_s)],
+            "toe_off": [p.toe_off_s for p in phases if np.isfinite(p.toe_off_s)]}
+
+
+def stance_comparison(run: WalkingRun, measured: dict) -> dict:
+    """Each measured heel strike and toe-off against the nearest simulated one of the same foot and kind (ms),
+    and the simulated contacts that match no measured one (scuffs)."""
+    out, worst, extra = {}, 0.0, 0
+    for s, side in SIDES.items():
+        simulated = _events(stance_phases(run.time_s, run.load_N[s]))
+        reference = _events(measured[side])
+        out[side] = {}
+        for kind in ("heel_strike", "toe_off"):
+            errors = [1000 * (min(simulated[kind], key=lambda x: abs(x - t)) - t) if simulated[kind] else None
+                      for t in reference[kind]]
+            out[side][kind] = {"measured_s": reference[kind], "simulated_s": simulated[kind], "error_ms": errors}
+            worst = max([worst] + [math.inf if e is None else abs(e) for e in errors])
+            extra += max(0, len(simulated[kind]) - len(reference[kind]))
+    return {"feet": out, "max_error_ms": worst, "extra_simulated_events": extra}
+
+
+def gait_cycle(time_s: np.ndarray, values: np.ndarray, start_s: float, end_s: float, points: int = 100) -> np.ndarray:
+    """``values`` (rows at ``time_s``) resampled at ``points`` equal fractions of [start, end) (0-99 %)."""
+    at = start_s + (end_s - start_s) * np.arange(points) / points
+    values = np.asarray(values, float)
+    return np.column_stack([np.interp(at, time_s, c) for c in values.reshape(len(time_s), -1).T])
+
+
+def condition_metrics(run: WalkingRun, trial: ReferenceTrial, measured: dict, cycle: tuple[float, float],
+                      trial_q: np.ndarray) -> dict:
+    """``trial_q``: the trial's frames on the plant's coordinates (:func:`plant_coordinates`, the run's belt
+    speed), the same for every condition."""
+    ref = run.reference
+    joints = HUMAN_COORDINATES[2:]
+    error = np.degrees(run.q[:, 2:] - ref.q[:, 2:])
+    simulated_at_frames = np.column_stack([np.interp(trial.time_s, run.time_s, c) for c in run.q[:, 2:].T])
+    trial_error = np.degrees(simulated_at_frames - trial_q[:, 2:])
+    cyc_sim = gait_cycle(run.time_s, run.q[:, 2:], *cycle)
+    cyc_trial = gait_cycle(trial.time_s, trial_q[:, 2:], *cycle)
+    measured_z = {s: ref.force_N[s][:, 1] for s in SIDES}
+    scale = run.wb.plant.CalcTotalMass(run.wb.plant.CreateDefaultContext(),
+                                       [i for i in (run.wb.human, run.wb.exo) if i is not None]) / run.wb.subject.mass_kg
+    expected = {s: measured_z[s] * scale for s in SIDES}
+    weight = ref.body_weight_N
+    peak_grf = float(np.max(np.hypot(*(sum(ref.force_N[s] for s in SIDES)).T)))
+    rms = {SIDES[s]: float(np.sqrt(np.mean((run.load_N[s] - expected[s]) ** 2)) / weight * 100) for s in SIDES}
+    total = sum(run.load_N[s] for s in SIDES) - sum(expected[s] for s in SIDES)
+    residual_peak = np.abs(run.residual).max(axis=0)
+    id_peak = np.abs(run.tau_reference[:, :3]).max(axis=0)
+    impacts = heel_strike_impacts(run, {side: _events(phases)["heel_strike"] for side, phases in measured.items()})
+    return {
+        "joint_rmse_deg": {n: float(v) for n, v in zip(joints, np.sqrt(np.mean(error**2, axis=0)))},
+        "joint_rmse_vs_trial_deg": {n: float(v) for n, v in zip(joints, np.sqrt(np.mean(trial_error**2, axis=0)))},
+        "gait_cycle_joint_rmse_vs_trial_deg": {n: float(v) for n, v in
+                                               zip(joints, np.sqrt(np.mean((np.degrees(cyc_sim - cyc_trial))**2, 0)))},
+        "max_joint_rmse_vs_trial_deg": float(np.sqrt(np.mean(trial_error[:, 1:]**2, axis=0)).max()),
+        "pelvis_residual_peak": {"Fx_N": float(residual_peak[0]), "Fz_N": float(residual_peak[1]),
+                                 "M_Nm": float(residual_peak[2])},
+        "pelvis_residual_force_peak_pct_of_peak_grf": float(max(residual_peak[:2]) / peak_grf * 100),
+        "reference_id_residual_peak": {"Fx_N": float(id_peak[0]), "Fz_N": float(id_peak[1]), "M_Nm": float(id_peak[2])},
+        "reference_id_residual_force_peak_pct_of_peak_grf": float(max(id_peak[:2]) / peak_grf * 100),
+        "peak_measured_grf_N": peak_grf,
+        "stance_phases": stance_comparison(run, measured),
+        "vertical_grf_rms_pct_bw": {**rms, "sum": float(np.sqrt(np.mean(total**2)) / weight * 100)},
+        "measured_grf_scale": float(scale),
+        "impacts": impacts,
+        "impacts_max_difference": max((e["difference"] for e in impacts), default=None),
+        "joint_moment_rms_Nm": {n: float(v) for n, v in zip(HUMAN_JOINTS, np.sqrt(np.mean(run.joint_moment_Nm**2, 0)))},
+        "gait_cycle_joint_moment_rms_Nm": {n: float(v) for n, v in zip(
+            HUMAN_JOINTS, np.sqrt(np.mean(gait_cycle(run.time_s, run.joint_moment_Nm, *cycle)**2, 0)))},
+        "device_torque_rms_Nm": None if run.device_torque_Nm is None else {
+            n: float(v) for n, v in zip(EXO_JOINTS, np.sqrt(np.mean(run.device_torque_Nm**2, axis=0)))},
+        "peak_cuff_force_N": None if run.cuff_force_N is None else float(
+            np.max(np.linalg.norm(run.cuff_force_N.reshape(len(run.time_s), -1, 3), axis=2))),
+        "reference": {"belt_speed_m_per_s": ref.belt_speed_m_per_s,
+                      "height_correction_max_m": float(np.abs(ref.height_correction_m).max()),
+                      "ankle_correction_max_deg": {SIDES[s]: float(np.degrees(np.abs(a).max()))
+                                                   for s, a in ref.ankle_correction_rad.items()}},
+        "wall_s": run.wall_s, "realtime_factor": float((run.time_s[-1] - run.time_s[0]) / run.wall_s),
+        "cpu_s": run.cpu_s, "realtime_factor_cpu": float((run.time_s[-1] - run.time_s[0]) / run.cpu_s),
+    }
+
+
+def targets(metrics: dict) -> dict:
+    """The issue's targets, each computed, never forced."""
+    out = {}
+    for condition, m in metrics["conditions"].items():
+        out[condition] = {
+            "joint_rmse_within_2_deg": m["max_joint_rmse_vs_trial_deg"] <= 2.0,
+            "pelvis_residual_within_5_pct": m["pelvis_residual_force_peak_pct_of_peak_grf"] <= 5.0,
+            "stance_phases_within_33_ms": m["stance_phases"]["max_error_ms"] <= 1000 * 2 / 60 + 1e-9,
+            "vertical_grf_within_10_pct_bw": m["vertical_grf_rms_pct_bw"]["sum"] <= 10.0,
+            "reset_map_within_5_pct": bool(m["impacts_max_difference"] <= 0.05) if m["impacts"] else None,
+        }
+    return out
+
+
+def run_walking_study(scenario: WalkingScenario = WalkingScenario(), progress=None):
+    """Every condition of ``scenario``: (time series table, metrics, runs)."""
+    if "phase_assist" in scenario.conditions:
+        scenario.assistance.check_limit(WholeBodyConfig().actuators.torque_limit_Nm)
+    trial = load_reference_trial(scenario.trial)
+    measured = trial_stance_phases(trial.grf_time_s, {s: f.force_N[:, 1] for s, f in trial.feet.items()},
+                                   f"{trial.path}: grf.feet.*.force_y_N")
+    strikes = [p.heel_strike_s for p in measured["right"] if np.isfinite(p.heel_strike_s)]
+    if len(strikes) < 2:
+        raise HexoInputError(f"{trial.path}: grf.feet.right.force_y_N has {len(strikes)} heel strike(s); a gait cycle "
+                             "needs two")
+    cycle = (strikes[0], strikes[1])
+    runs, frames, metrics = {}, [], {"trial": trial.name, "source": trial.source, "gait_cycle_s": list(cycle),
+                                     "conditions": {}}
+    human = whole_body(scenario, trial, "no_device")
+    reference = walking_reference(trial, human, scenario.cutoff_hz)
+    trial_q = plant_coordinates(trial, trial.q, trial.time_s, human, reference.belt_speed_m_per_s)
+    for condition in scenario.conditions:
+        if progress:
+            progress(f"walking: {condition}")
+        run = simulate_walking(scenario, trial, condition, reference)
+        runs[condition] = run
+        metrics["conditions"][condition] = condition_metrics(run, trial, measured, cycle, trial_q)
+        frames.append(_table(run))
+    for key, (before, after) in {"unpowered_device_moment_change_pct": ("no_device", "transparent"),
+                                 "phase_assist_moment_change_pct": ("transparent", "phase_assist"),
+                                 "phase_assist_vs_no_device_moment_change_pct": ("no_device", "phase_assist")}.items():
+        if {before, after} <= set(runs):
+            base, new = (metrics["conditions"][c]["gait_cycle_joint_moment_rms_Nm"] for c in (before, after))
+            metrics[key] = {j: 100 * (new[j] - base[j]) / base[j] for j in base}
+    metrics["targets"] = targets(metrics)
+    return pd.concat(frames, ignore_index=True), metrics, runs
+
+
+def run_walking_sweep(scenario: WalkingScenario, progress=None) -> tuple[pd.DataFrame, dict]:
+    """:func:`run_walking_study` as a sweep runs a study: (time series, metrics)."""
+    table, metrics, _ = run_walking_study(scenario, progress)
+    return table, metrics
+
+
+def _table(run: WalkingRun) -> pd.DataFrame:
+    ref = run.reference
+    data = {"condition": run.condition, "time_s": run.time_s}
+    for i, name in enumerate(HUMAN_COORDINATES):
+        unit = "m" if i < 2 else "deg"
+        scale = 1.0 if i < 2 else 180 / math.pi
+        data[f"{name}_{unit}"] = run.q[:, i] * scale
+        data[f"{name}_reference_{unit}"] = ref.q[:, i] * scale
+    for i, name in enumerate(HUMAN_JOINTS):
+        data[f"{name}_moment_Nm"] = run.joint_moment_Nm[:, i]
+        data[f"{name}_id_moment_Nm"] = run.tau_reference[:, 3 + i]
+    for s in SIDES:
+        data[f"grf_{s}_z_N"] = run.load_N[s]
+        data[f"grf_{s}_z_measured_N"] = ref.force_N[s][:, 1]
+    for i, name in enumerate(("Fx_N", "Fz_N", "M_Nm")):
+        data[f"pelvis_residual_{name}"] = run.residual[:, i]
+    for i, name in enumerate(EXO_JOINTS):
+        data[f"{name}_torque_Nm"] = run.device_torque_Nm[:, i] if run.device_torque_Nm is not None else np.nan
+    if run.assistance is not None:
+        for i, s in enumerate(SIDES):
+            data[f"gait_phase_{s}"] = run.assistance[:, i]
+    return pd.DataFrame(data)
+
+
+def gait_cycle_figure(table: pd.DataFrame, cycle: tuple[float, float]):
+    """Right-leg gait cycle (0-100 % from heel strike): angles with the reference, moments with the ID, and the
+    vertical GRF against the measured, each condition a line."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, 3, figsize=(12, 9), sharex=True)
+    percent = np.arange(100)
+    styles = {"no_device": dict(color="tab:blue", lw=1.4), "transparent": dict(color="tab:orange", lw=1.2, ls="--"),
+              "phase_assist": dict(color="tab:green", lw=1.2, ls="-.")}
+    first = True
+    for condition, frame in table.groupby("condition", sort=False):
+        t = frame.time_s.to_numpy()
+        for j, joint in enumerate(("hip_r", "knee_r", "ankle_r")):
+            angle, ax_a = gait_cycle(t, frame[f"{joint}_deg"], *cycle)[:, 0], axes[0, j]
+            ax_a.plot(percent, angle, label=condition, **styles[condition])
+            ax_m = axes[1, j]
+            ax_m.plot(percent, gait_cycle(t, frame[f"{joint}_moment_Nm"], *cycle)[:, 0], label=condition,
+                      **styles[condition])
+            if first:
+                ax_a.plot(percent, gait_cycle(t, frame[f"{joint}_reference_deg"], *cycle)[:, 0], color="k", lw=0.8,
+                          label="reference")
+                ax_m.plot(percent, gait_cycle(t, frame[f"{joint}_id_moment_Nm"], *cycle)[:, 0], color="k", lw=0.8,
+                          label="ID (no device)")
+                ax_a.set_title(f"{joint} angle (deg)")
+                ax_m.set_title(f"{joint} moment (N·m)")
+        for j, side in enumerate(("r", "l")):
+            ax = axes[2, j]
+            ax.plot(percent, gait_cycle(t, frame[f"grf_{side}_z_N"], *cycle)[:, 0], label=condition,
+                    **styles[condition])
+            if first:
+                ax.plot(percent, gait_cycle(t, frame[f"grf_{side}_z_measured_N"], *cycle)[:, 0], color="k", lw=0.8,
+                        label="measured")
+                ax.set_title(f"vertical GRF {side} (N)")
+        ax = axes[2, 2]
+        for i, name in enumerate(("Fx_N", "Fz_N")):
+            ax.plot(percent, gait_cycle(t, frame[f"pelvis_residual_{name}"], *cycle)[:, 0],
+                    label=f"{condition} {name[:2]}", **{**styles[condition], "color": ("tab:blue", "tab:red")[i]})
+        ax.set_title("pelvis residual force (N)")
+        first = False
+    for ax in axes[2]:
+        ax.set_xlabel("% gait cycle (right heel strike)")
+    for ax in axes.flat:
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def summary_lines(metrics: dict) -> list[str]:
+    lines = []
+    for condition, m in metrics["conditions"].items():
+        lines.append(f"{condition}: joint RMSE ≤ {m['max_joint_rmse_vs_trial_deg']:.2f}° (vs trial), pelvis residual "
+                     f"peak {m['pelvis_residual_force_peak_pct_of_peak_grf']:.1f} % of peak GRF (the trial's own ID "
+                     f"residual {m['reference_id_residual_force_peak_pct_of_peak_grf']:.1f} %), stance events within "
+                     f"{m['stance_phases']['max_error_ms']:.0f} ms, vertical GRF RMS "
+                     f"{m['vertical_grf_rms_pct_bw']['sum']:.1f} % BW, reset map vs solver "
+                     + ("not evaluated" if m["impacts_max_difference"] is None
+                        else f"≤ {m['impacts_max_difference'] * 100:.1f} %") + ", "
+                     f"{m['realtime_factor']:.1f}× realtime")
+    return lines
+
+
+def write_reproduction(out, scenario: WalkingScenario, table: pd.DataFrame, metrics: dict, runs: dict) -> None:
+    """scenario.yaml, timeseries.parquet, metrics.json, fig_gait_cycle.png and (``replay``) one HTML replay per
+    condition, into ``out``."""
+    from hexo_drake.config import to_mapping
+    from hexo_drake.io.results import write_figure, write_json, write_table, write_yaml
+    from hexo_drake.models.whole_body import populate_plant
+    from hexo_drake.visualization import replay_html
+
+    out = Path(out)
+    write_yaml(out / "scenario.yaml", to_mapping(scenario))
+    write_table(out / "timeseries.parquet", table)
+    write_json(out / "metrics.json", metrics)
+    write_figure(out / "fig_gait_cycle.png", gait_cycle_figure(table, tuple(metrics["gait_cycle_s"])))
+    if scenario.replay:
+        for condition, run in runs.items():
+            wb = run.wb
+            replay_html(lambda plant, wb=wb: populate_plant(plant, wb.subject, wb.config), run.time_s, run.positions,
+                        out / f"replay_{condition}.html", time_step_s=wb.config.time_step_s)

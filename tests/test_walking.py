@@ -1,0 +1,240 @@
+"""The walking study (hexo_drake.studies.walking, hexo_drake.control.walking): the reference on the whole-body
+plant's coordinates, its inverse dynamics against Newton's second law, the tracking simulation's momentum balance
+and the issue's targets it reaches, the heel-strike reset map against the contact solver, bad input."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from hexo_drake.cli import main
+from hexo_drake.control.walking import (HUMAN_COORDINATES, SIDES, contact_consistent, plant_coordinates,
+                                        reference_inverse_dynamics, walking_reference)
+from hexo_drake.errors import HexoInputError
+from hexo_drake.gait_events import STANCE_THRESHOLD_N
+from hexo_drake.io.reference_trial import SHIPPED_TRIALS, load_reference_trial
+from hexo_drake.models.opensim_import import load_model
+from hexo_drake.models.seated_knee import STANDARD_GRAVITY
+from hexo_drake.studies.walking import (WalkingScenario, gait_cycle, run_walking_study, whole_body)
+
+
+@pytest.fixture(scope="module")
+def trial():
+    return load_reference_trial()
+
+
+@pytest.fixture(scope="module")
+def human(trial):
+    return whole_body(WalkingScenario(), trial, "no_device")
+
+
+@pytest.fixture(scope="module")
+def reference(trial, human):
+    return walking_reference(trial, human)
+
+
+def test_thighs_keep_their_recorded_orientation_and_the_hat_its_com_direction(trial, human):
+    """thigh = pitch + hip in both models; the rigid HAT's COM lies, from the hip centre, where the model's pelvis
+    + torso COM does (the pitch's definition); a trial at the default pose maps to zero pitch."""
+    model = load_model(trial.model)
+    frames = slice(0, None, 15)
+    q = plant_coordinates(trial, trial.q[frames], trial.time_s[frames], human, belt_speed=0.0)
+    tilt = trial.coordinate("pelvis_tilt")[frames]
+    for s in SIDES:
+        hip = HUMAN_COORDINATES.index(f"hip_{s}")
+        np.testing.assert_allclose(q[:, 2] + q[:, hip], tilt + trial.coordinate(f"hip_flexion_{s}")[frames],
+                                   atol=1e-12)
+        np.testing.assert_allclose(q[:, HUMAN_COORDINATES.index(f"knee_{s}")],
+                                   trial.coordinate(f"knee_angle_{s}")[frames], atol=0)
+    hat = human.plant.GetBodyByName("pelvis", human.human).default_com()
+    bodies = model.description.data["bodies"]
+    for k, row in zip(range(len(q)), trial.q[frames]):
+        poses = model.body_poses(np.array([row[trial.coordinates.index(c)] for c in model.coordinates]))
+        mass = sum(bodies[b]["mass_kg"] for b in ("pelvis", "torso"))
+        com = sum(bodies[b]["mass_kg"] * (poses[b] @ np.array(bodies[b]["com_m"])) for b in ("pelvis", "torso")) / mass
+        d = com - poses["femur_r"].translation()
+        c, s_ = math.cos(q[k, 2]), math.sin(q[k, 2])
+        rotated = np.array([c * hat[0] - s_ * hat[2], s_ * hat[0] + c * hat[2]])  # about −y by the pitch
+        assert math.atan2(rotated[1], rotated[0]) == pytest.approx(math.atan2(d[1], d[0]), abs=1e-12)
+    default = np.zeros((1, len(trial.coordinates)))
+    # the plant's HAT COM comes through URDF text (9 significant digits): 1e-9 rad
+    assert plant_coordinates(trial, default, np.zeros(1), human, 0.0)[0, 2] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_stance_foot_stays_put_overground(trial, human, reference):
+    """The treadmill trial moved overground at the belt speed: the single-support foot's ankle is still (its
+    speed a few % of the belt's: the ankle rolls over the foot)."""
+    plant = human.plant
+    context = plant.CreateDefaultContext()
+    assert 0.8 < reference.belt_speed_m_per_s < 1.6  # a walking speed (Perry & Burnfield 2010: 1.37 m/s typical)
+    for s in SIDES:
+        other = "l" if s == "r" else "r"
+        single = (reference.force_N[s][:, 1] > 0.8 * reference.body_weight_N) & (reference.force_N[other][:, 1] == 0)
+        x = []
+        for k in np.flatnonzero(single):
+            plant.SetPositions(context, human.human, reference.q[k])
+            x.append(plant.GetBodyByName(f"foot_{s}", human.human).EvalPoseInWorld(context).translation()[0])
+        speed = np.abs(np.diff(x)) / human.plant.time_step()
+        assert np.median(speed) < 0.1 * reference.belt_speed_m_per_s
+
+
+def test_loaded_soles_sit_at_the_contact_depth(human, reference):
+    """After the contact corrections, the load-weighted lowest sole point is at the spheres' static penetration
+    (m g / 2k) to within the 6 Hz smoothing's error (a few mm, against the centimetres corrected)."""
+    plant = human.plant
+    context = plant.CreateDefaultContext()
+    g = human.geometry
+    depth = reference.body_weight_N / (2 * human.config.contact.point_stiffness_N_per_m)
+    errors = []
+    for k in range(0, len(reference.time_s), 5):
+        total = sum(reference.force_N[s][k, 1] for s in SIDES)
+        if total < reference.body_weight_N / 2:
+            continue
+        plant.SetPositions(context, human.human, reference.q[k])
+        low = 0.0
+        for s in SIDES:
+            frame = plant.GetBodyByName(f"foot_{s}", human.human).body_frame()
+            z = plant.CalcPointsPositions(context, frame, np.array([[g.heel_x_m, g.toe_x_m], [0, 0],
+                                                                   [-g.ankle_height_m] * 2]), plant.world_frame())[2]
+            force = reference.force_N[s][k, 1]
+            low += (force if force > STANCE_THRESHOLD_N else 0.0) * z.min() / total
+        errors.append(low + depth)
+    assert np.median(np.abs(errors)) < 2e-3
+    assert np.abs(reference.height_correction_m).max() > 5e-3  # the corrections did something
+
+
+def test_contact_consistent_refuses_a_trial_with_no_load(human, reference):
+    with pytest.raises(HexoInputError, match="no step with a loaded foot"):
+        contact_consistent(human, reference.q, {s: np.zeros(len(reference.q)) for s in SIDES}, 1e-3, 200.0)
+
+
+def test_reference_residuals_are_newtons_second_law(human, reference):
+    """The base rows of the ID are the net force no ground reaction supplies: m a_COM − m g − Σ F_GRF (x, z)."""
+    tau = reference_inverse_dynamics(human, reference)
+    plant = human.plant
+    context = plant.CreateDefaultContext()
+    com = []
+    for q in reference.q:
+        plant.SetPositions(context, human.human, q)
+        com.append(plant.CalcCenterOfMassPositionInWorld(context, [human.human]))
+    from scipy.interpolate import make_interp_spline
+
+    a = make_interp_spline(reference.time_s, np.array(com), k=5, axis=0)(reference.time_s, 2)
+    m = plant.CalcTotalMass(context, [human.human])
+    grf = sum(reference.force_N[s] for s in SIDES)
+    inner = slice(10, -10)  # the splines' end conditions
+    np.testing.assert_allclose(tau[inner, 0], (m * a[:, 0] - grf[:, 0])[inner], atol=0.5)
+    np.testing.assert_allclose(tau[inner, 1], (m * (a[:, 2] + STANDARD_GRAVITY) - grf[:, 1])[inner], atol=0.5)
+
+
+def test_gait_cycle_resamples_a_line_exactly():
+    t = np.linspace(0.0, 2.0, 401)
+    cycle = gait_cycle(t, 3.0 * t + 1.0, 0.5, 1.5)
+    np.testing.assert_allclose(cycle[:, 0], 3.0 * (0.5 + np.arange(100) / 100) + 1.0, atol=1e-12)
+
+
+def test_a_trial_without_a_heel_strike_is_refused_before_anything_runs(tmp_path):
+    data = json.loads(SHIPPED_TRIALS["subject01"].read_text())
+    for side in ("right", "left"):
+        data["grf"]["feet"][side]["force_y_N"] = [500.0] * len(data["grf"]["time_s"])
+    path = tmp_path / "standing.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(HexoInputError, match="no heel strike"):
+        run_walking_study(WalkingScenario(trial=str(path), replay=False))
+    scenario = tmp_path / "walking.yaml"
+    scenario.write_text(f"trial: {path}\nreplay: false\n")
+    out = tmp_path / "out"
+    assert main(["reproduce", "walking", "--scenario", str(scenario), "--out", str(out)]) == 2
+    assert not out.exists()
+
+
+def test_scenario_fields_are_checked():
+    with pytest.raises(HexoInputError, match="conditions"):
+        WalkingScenario(conditions=["powered"])
+    with pytest.raises(HexoInputError, match="time_step_s"):
+        WalkingScenario(time_step_s=0.05)
+
+
+@pytest.fixture(scope="module")
+def study():
+    table, metrics, runs = run_walking_study(WalkingScenario(conditions=["no_device"], replay=False))
+    return table, metrics, runs["no_device"]
+
+
+@pytest.mark.slow
+def test_tracking_reaches_the_angle_target_and_every_heel_strike(study):
+    """Issue targets that this controller reaches: joint angles within 2° RMS of the trial; every measured heel
+    strike has a simulated one within 0.1 s (the events' errors are reported, not asserted: see metrics)."""
+    _, metrics, _ = study
+    m = metrics["conditions"]["no_device"]
+    assert m["max_joint_rmse_vs_trial_deg"] <= 2.0
+    assert metrics["targets"]["no_device"]["joint_rmse_within_2_deg"]
+    for foot in m["stance_phases"]["feet"].values():
+        assert all(e is not None and abs(e) < 100 for e in foot["heel_strike"]["error_ms"])
+
+
+@pytest.mark.slow
+def test_simulated_momentum_balance(study):
+    """The human's momentum changes by the impulse of gravity, the ground contact and the pelvis residuals (the
+    joint torques are internal): m Δv_COM = h Σ (F_contact + F_residual) − m g T, per step and over the trial."""
+    _, _, run = study
+    plant = run.wb.plant
+    context = plant.CreateDefaultContext()
+    h = plant.time_step()
+    m = plant.CalcTotalMass(context, [run.wb.human])
+    momentum = []
+    for k in range(len(run.time_s)):
+        plant.SetPositions(context, run.positions[k])
+        plant.SetVelocities(context, run.velocities[k])
+        momentum.append(m * plant.CalcCenterOfMassTranslationalVelocityInWorld(context, [run.wb.human]))
+    momentum = np.array(momentum)
+    contact = np.array([sum((f for _, f, _ in step), np.zeros(3)) for step in
+                        (run.contacts["r"][k] + run.contacts["l"][k] for k in range(len(run.time_s)))])
+    # over the step from t_k to t_k+1: the tracker's output at t_k; the contact forces the plant reports at t_k+1
+    # (its sampled contact results are those of the step that ended there)
+    force_x = contact[1:, 0] + run.residual[:-1, 0]
+    force_z = contact[1:, 2] + run.residual[:-1, 1] - m * STANDARD_GRAVITY
+    np.testing.assert_allclose(np.diff(momentum[:, 0]), force_x * h, atol=0.02 * m * STANDARD_GRAVITY * h)
+    np.testing.assert_allclose(np.diff(momentum[:, 2]), force_z * h, atol=0.02 * m * STANDARD_GRAVITY * h)
+
+
+@pytest.mark.slow
+def test_reset_map_matches_the_contact_solver_at_every_heel_strike(study):
+    """Seed Eqs. 3-4 against SAP in its rigid limit at each simulated heel strike (issue target: within 5 %);
+    both remove kinetic energy (plastic impact)."""
+    _, metrics, _ = study
+    impacts = metrics["conditions"]["no_device"]["impacts"]
+    assert len(impacts) == 4  # two per foot in the trial (right 0.62 and 1.85 s, left 1.25 and 2.46 s)
+    for impact in impacts:
+        assert impact["difference"] <= 0.05
+        assert impact["energy_loss_eq4_J"] > 0 and impact["energy_loss_solver_J"] > 0
+
+
+@pytest.mark.slow
+def test_device_inverse_dynamics_is_held_up_by_its_share_of_the_ground(trial, human, reference):
+    """Transparent mode: the device's own m_e(a_COM − g), shared between the feet, holds it up, so the worn body's
+    force residuals are the human's alone; its joints add the device's torques (its weight, ≈ 15 kg, on the
+    stance leg: the stance ankle's moment grows)."""
+    worn = whole_body(WalkingScenario(), trial, "transparent")
+    worn_reference = walking_reference(trial, worn)
+    alone, carried = reference_inverse_dynamics(human, reference), reference_inverse_dynamics(worn, worn_reference)
+    inner = slice(10, -10)
+    np.testing.assert_allclose(carried[inner, :2], alone[inner, :2], atol=1.0)
+    stance = reference.force_N["r"][:, 1] > 0.8 * reference.body_weight_N
+    extra = np.abs(carried[stance, 3:]).mean(axis=0) - np.abs(alone[stance, 3:]).mean(axis=0)
+    assert extra[HUMAN_COORDINATES.index("ankle_r") - 3] > 0
+
+
+@pytest.mark.slow
+def test_reproduce_walking_writes_the_results_folder(tmp_path):
+    scenario = tmp_path / "walking.yaml"
+    scenario.write_text("conditions: [transparent]\nreplay: true\n")
+    out = tmp_path / "walking"
+    assert main(["reproduce", "walking", "--scenario", str(scenario), "--out", str(out)]) == 0
+    assert {p.name for p in out.iterdir()} == {"scenario.yaml", "timeseries.parquet", "metrics.json",
+                                                "fig_gait_cycle.png", "replay_transparent.html"}
+    metrics = json.loads((out / "metrics.json").read_text())
+    m = metrics["conditions"]["transparent"]
+    assert m["impacts"] == [] and m["impacts_max_difference"] is None  # not evaluated with the device
+    assert m["peak_cuff_force_N"] > 0 and metrics["targets"]["transparent"]["joint_rmse_within_2_deg"]
