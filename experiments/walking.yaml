@@ -22,4 +22,9 @@ assistance:
 time_step_s: 0.005
 cutoff_hz: 6.0
 platform_length_m: 8.0
+# the device (hexo_drake.models.whole_body.ExoParameters; unnamed fields at their defaults): the knee stop at the
+# human model's 10° of hyperextension, past the trial's 5° (studies/walking.py WALKING_EXO)
+exo:
+  knee_flexion_range_deg: [-10.0, 105.0]
+cuff_kind: compliant
 replay: true

@@ -9,14 +9,16 @@ import numpy as np
 import pytest
 
 from hexo_drake.cli import main
-from hexo_drake.control.walking import (HUMAN_COORDINATES, SIDES, contact_consistent, plant_coordinates,
-                                        reference_inverse_dynamics, walking_reference)
+from hexo_drake.control.walking import (HUMAN_COORDINATES, SIDES, TrackingGains, WalkingTracker, contact_consistent,
+                                        on_foot_plates, plant_coordinates, reference_inverse_dynamics,
+                                        walking_reference)
 from hexo_drake.errors import HexoInputError
 from hexo_drake.gait_events import STANCE_THRESHOLD_N
 from hexo_drake.io.reference_trial import SHIPPED_TRIALS, load_reference_trial
 from hexo_drake.models.opensim_import import load_model
 from hexo_drake.models.seated_knee import STANDARD_GRAVITY
-from hexo_drake.studies.walking import (WalkingScenario, gait_cycle, run_walking_study, whole_body)
+from hexo_drake.models.whole_body import HUMAN_RANGE_RAD
+from hexo_drake.studies.walking import WALKING_EXO, WalkingScenario, gait_cycle, run_walking_study, whole_body
 
 
 @pytest.fixture(scope="module")
@@ -154,6 +156,8 @@ def test_scenario_fields_are_checked():
         WalkingScenario(conditions=["powered"])
     with pytest.raises(HexoInputError, match="time_step_s"):
         WalkingScenario(time_step_s=0.05)
+    with pytest.raises(HexoInputError, match="cuff_kind"):
+        WalkingScenario(cuff_kind="glued")
 
 
 @pytest.fixture(scope="module")
@@ -238,3 +242,51 @@ def test_reproduce_walking_writes_the_results_folder(tmp_path):
     m = metrics["conditions"]["transparent"]
     assert m["impacts"] == [] and m["impacts_max_difference"] is None  # not evaluated with the device
     assert m["peak_cuff_force_N"] > 0 and metrics["targets"]["transparent"]["joint_rmse_within_2_deg"]
+
+
+def test_the_tracker_residuals_from_a_log_are_its_output(human, reference):
+    """``pelvis_residuals`` (how a run's log yields the residuals afterwards) is what the ``pelvis_residual`` port
+    outputs at that step and state, and the PD on the pelvis error it states."""
+    gains = TrackingGains()
+    tau = np.zeros((len(reference.time_s), len(HUMAN_COORDINATES)))
+    tracker = WalkingTracker(human, reference, tau, gains)
+    context = tracker.CreateDefaultContext()
+    plant = human.plant
+    plant_context = plant.CreateDefaultContext()
+    rng = np.random.default_rng(0)
+    for k in (0, 137, len(reference.time_s) - 1):
+        plant.SetPositions(plant_context, human.human, reference.q[k] + rng.normal(0.0, 0.01, len(HUMAN_COORDINATES)))
+        plant.SetVelocities(plant_context, human.human, reference.v[k] + rng.normal(0.0, 0.1, len(HUMAN_COORDINATES)))
+        x = np.r_[plant.GetPositions(plant_context), plant.GetVelocities(plant_context)]
+        context.SetTime(reference.time_s[k])
+        tracker.GetInputPort("plant_state").FixValue(context, x)
+        output = tracker.GetOutputPort("pelvis_residual").Eval(context)
+        np.testing.assert_allclose(tracker.pelvis_residuals(k, x), output, rtol=0, atol=1e-12)
+        q, v = plant.GetPositions(plant_context, human.human), plant.GetVelocities(plant_context, human.human)
+        expected = (np.array(gains.residual_stiffness) * (reference.q[k, :3] - q[:3])
+                    + np.array(gains.residual_damping) * (reference.v[k, :3] - v[:3]))
+        np.testing.assert_allclose(output, expected, rtol=1e-12, atol=1e-9)
+    rows = np.tile(x, (3, 1))
+    np.testing.assert_allclose(tracker.pelvis_residuals(np.array([k] * 3), rows), np.tile(output, (3, 1)), atol=1e-12)
+
+
+def test_the_walking_device_does_not_block_the_recorded_knee(reference):
+    """The study's device (WALKING_EXO) lets the knee extend as far as the reference does (the recorded knees
+    hyperextend by ≈ 5°, past the H2's 0° stop) and no farther than the human model's own range."""
+    knees = [HUMAN_COORDINATES.index(f"knee_{s}") for s in SIDES]
+    lo, hi = WALKING_EXO.range_rad("knee")
+    assert reference.q[:, knees].max() < hi <= HUMAN_RANGE_RAD["knee"][1] + 1e-9
+    assert reference.q[:, knees].min() > lo
+    assert reference.q[:, knees].max() > 0.0  # the 0° stop would block it
+
+
+@pytest.mark.slow
+def test_the_worn_reference_is_the_humans_on_its_foot_plates(trial, human, reference):
+    """One reference of the human serves every condition: with the device it is the same motion, the pelvis
+    raised by the foot plates' thickness."""
+    worn = whole_body(WalkingScenario(), trial, "transparent")
+    direct, shared = walking_reference(trial, worn), on_foot_plates(reference, worn)
+    np.testing.assert_allclose(shared.q, direct.q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(shared.v, direct.v, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(shared.q[:, 1] - reference.q[:, 1], worn.config.exo.foot_plate_thickness_m, atol=1e-15)
+    assert on_foot_plates(reference, human) is reference

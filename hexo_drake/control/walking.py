@@ -350,13 +350,15 @@ class WalkingTracker(LeafSystem):
     ``applied_generalized_force``: joint feed-forward and pelvis residuals), ``human_desired_state`` (q_ref, v_ref
     of the human joints, for the PD actuators) and ``pelvis_residual`` (3: N, N, N·m)."""
 
-    def __init__(self, wb: WholeBody, ref: WalkingReference, tau_ff: np.ndarray, gains: TrackingGains):
+    def __init__(self, wb: WholeBody, ref: WalkingReference, tau_ff: np.ndarray, gains: TrackingGains,
+                 mtg_passive: bool = True):
         super().__init__()
         plant = wb.plant
         self._h, self._t0, self._n = plant.time_step(), ref.time_s[0], len(ref.time_s)
         coefficients = mtg_coefficients(wb.subject, wb.config.mtg)
         zero = np.zeros(len(HUMAN_JOINTS))
-        self._joint_ff = tau_ff[:, 3:] - joint_torques(coefficients, zero, zero, ref.q[:, 3:], ref.v[:, 3:])
+        passive = joint_torques(coefficients, zero, zero, ref.q[:, 3:], ref.v[:, 3:]) if mtg_passive else 0.0
+        self._joint_ff = tau_ff[:, 3:] - passive  # mtg_passive False: a plant without the MTGs (nothing to cancel)
         self._q, self._v = ref.q, ref.v
         self._kp, self._kd = np.asarray(gains.residual_stiffness), np.asarray(gains.residual_damping)
         self._nv = plant.num_velocities()

@@ -9,8 +9,9 @@ Each condition reports (``metrics.json``):
 - joint-angle tracking: RMSE per joint over the trial, against the tracked reference and against the trial's
   own inverse kinematics (the reference before its contact corrections), and over a 100-point gait cycle
   (right heel strike to the next, from the measured GRF);
-- pelvis residuals: peak |F_x|, |F_z| (N) and |M| (N·m), the forces as % of the peak measured GRF; the
-  reference's own ID residuals (the trial's inconsistency with the model) beside them;
+- pelvis residuals: peak |F_x|, |F_z| (N) and |M| (N·m), the forces as % of the peak measured GRF, over the trial
+  and after the start-up (:data:`START_S`); the reference's own ID residuals (the trial's inconsistency with the
+  model) beside them;
 - stance phases: heel strikes and toe-offs from the simulated per-foot vertical contact force
   (:func:`hexo_drake.gait_events.stance_phases`, 20 N) against those of the GRF file, matched event by event,
   plus any extra simulated contact (a scuff);
@@ -46,6 +47,7 @@ from hexo_drake.dynamics.impacts import constraint_jacobian, impact_impulse
 from hexo_drake.errors import HexoInputError
 from hexo_drake.gait_events import stance_phases, trial_stance_phases
 from hexo_drake.io.reference_trial import ReferenceTrial, load_reference_trial
+from hexo_drake.models.cuffs import CUFF_KINDS
 from hexo_drake.models.ground import ContactParameters, PlatformParameters
 from hexo_drake.models.imported_segments import imported_human
 from hexo_drake.models.subject import Subject
@@ -70,6 +72,17 @@ STOPPED_FRACTION = 0.05
 """A heel has stopped when its descent speed is below 5 % of its speed at contact (ASSUMED)."""
 FREE_BEFORE_STRIKE_S = 0.05
 """A foot's contact is a heel strike when the foot has had no contact for at least this long before."""
+START_S = 0.1
+"""The start-up: the plant starts at the reference's first state with its contacts and (worn) its cuffs unloaded,
+and the device's weight settles onto the cuffs (the worn residual's peak, 300 N, is at 45 ms; ASSUMED window: twice
+that). The residual peak is reported over the whole trial and after it."""
+WALKING_EXO = ExoParameters(knee_flexion_range_deg=(-10.0, 105.0))
+"""The device of the walking study: the whole body's Exo-H3-like frame with its knee stop moved from the H2's 0°
+(:class:`ExoParameters`) to the human model's own extension limit, 10° past full extension (gait2392's
+``knee_angle`` range; ASSUMED: a device fitted to the subject does not block what its knee does). The recorded knees
+reach 4.9° (right) and 5.2° (left) of hyperextension (subject01's IK): at a 0° stop the stop and
+the stiff joint tracking fight through the cuffs, the feet slide forward off their plates and the worn run's pelvis
+residual peaks at 93 % of the peak GRF (32 % with the stop at 5°)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,6 +100,9 @@ class WalkingScenario:
     cutoff_hz: float = DEFAULT_CUTOFF_HZ
     platform_length_m: float = 8.0
     """The walkway (the whole body's platform, still): long enough for the trial's 2.8 m overground."""
+    exo: ExoParameters = WALKING_EXO
+    cuff_kind: str = "compliant"
+    """``compliant`` (the whole body's bushings, their forces reported) or ``rigid`` (SAP welds, no cuff forces)."""
     replay: bool = True
 
     def __post_init__(self):
@@ -100,6 +116,8 @@ class WalkingScenario:
             raise HexoInputError(f"walking: time_step_s must be in (0, 0.01] s, got {self.time_step_s}")
         if not self.platform_length_m > 0:
             raise HexoInputError(f"walking: platform_length_m must be > 0, got {self.platform_length_m}")
+        if self.cuff_kind not in CUFF_KINDS:
+            raise HexoInputError(f"walking: cuff_kind must be one of {list(CUFF_KINDS)}, got {self.cuff_kind!r}")
 
 
 @dataclasses.dataclass
@@ -140,7 +158,7 @@ def subject_of(trial: ReferenceTrial, height_m: float) -> Subject:
 
 def whole_body(scenario: WalkingScenario, trial: ReferenceTrial, condition: str) -> WholeBody:
     config = WholeBodyConfig(anthropometry=f"opensim:{trial.model}",
-                             exo=None if condition == "no_device" else ExoParameters(),
+                             exo=None if condition == "no_device" else scenario.exo, cuff_kind=scenario.cuff_kind,
                              platform=PlatformParameters(length_m=scenario.platform_length_m),
                              human_posture_gains=scenario.gains.posture_gains, time_step_s=scenario.time_step_s)
     return build_whole_body(subject_of(trial, scenario.height_m), config)
@@ -404,6 +422,7 @@ def condition_metrics(run: WalkingRun, trial: ReferenceTrial, measured: dict, cy
     rms = {SIDES[s]: float(np.sqrt(np.mean((run.load_N[s] - expected[s]) ** 2)) / weight * 100) for s in SIDES}
     total = sum(run.load_N[s] for s in SIDES) - sum(expected[s] for s in SIDES)
     residual_peak = np.abs(run.residual).max(axis=0)
+    residual_peak_after_start = np.abs(run.residual[run.time_s >= run.time_s[0] + START_S, :2]).max()
     id_peak = np.abs(run.tau_reference[:, :3]).max(axis=0)
     impacts = heel_strike_impacts(run, {side: _events(phases)["heel_strike"] for side, phases in measured.items()})
     return {
@@ -415,6 +434,7 @@ def condition_metrics(run: WalkingRun, trial: ReferenceTrial, measured: dict, cy
         "pelvis_residual_peak": {"Fx_N": float(residual_peak[0]), "Fz_N": float(residual_peak[1]),
                                  "M_Nm": float(residual_peak[2])},
         "pelvis_residual_force_peak_pct_of_peak_grf": float(max(residual_peak[:2]) / peak_grf * 100),
+        "pelvis_residual_force_peak_after_start_pct_of_peak_grf": float(residual_peak_after_start / peak_grf * 100),
         "reference_id_residual_peak": {"Fx_N": float(id_peak[0]), "Fz_N": float(id_peak[1]), "M_Nm": float(id_peak[2])},
         "reference_id_residual_force_peak_pct_of_peak_grf": float(max(id_peak[:2]) / peak_grf * 100),
         "peak_measured_grf_N": peak_grf,
@@ -568,13 +588,15 @@ def summary_lines(metrics: dict) -> list[str]:
     lines = []
     for condition, m in metrics["conditions"].items():
         lines.append(f"{condition}: joint RMSE ≤ {m['max_joint_rmse_vs_trial_deg']:.2f}° (vs trial), pelvis residual "
-                     f"peak {m['pelvis_residual_force_peak_pct_of_peak_grf']:.1f} % of peak GRF (the trial's own ID "
+                     f"peak {m['pelvis_residual_force_peak_pct_of_peak_grf']:.1f} % of peak GRF "
+                     f"({m['pelvis_residual_force_peak_after_start_pct_of_peak_grf']:.1f} % after the start-up; the "
+                     f"trial's own ID "
                      f"residual {m['reference_id_residual_force_peak_pct_of_peak_grf']:.1f} %), stance events within "
                      f"{m['stance_phases']['max_error_ms']:.0f} ms, vertical GRF RMS "
                      f"{m['vertical_grf_rms_pct_bw']['sum']:.1f} % BW, reset map vs solver "
                      + ("not evaluated" if m["impacts_max_difference"] is None
                         else f"≤ {m['impacts_max_difference'] * 100:.1f} %") + ", "
-                     f"{m['realtime_factor']:.1f}× realtime")
+                     f"{m['realtime_factor']:.1f}× realtime ({m['realtime_factor_cpu']:.1f}× on the CPU time)")
     return lines
 
 
@@ -583,8 +605,6 @@ def write_reproduction(out, scenario: WalkingScenario, table: pd.DataFrame, metr
     condition, into ``out``."""
     from hexo_drake.config import to_mapping
     from hexo_drake.io.results import write_figure, write_json, write_table, write_yaml
-    from hexo_drake.models.whole_body import populate_plant
-    from hexo_drake.visualization import replay_html
 
     out = Path(out)
     write_yaml(out / "scenario.yaml", to_mapping(scenario))
@@ -593,6 +613,19 @@ def write_reproduction(out, scenario: WalkingScenario, table: pd.DataFrame, metr
     write_figure(out / "fig_gait_cycle.png", gait_cycle_figure(table, tuple(metrics["gait_cycle_s"])))
     if scenario.replay:
         for condition, run in runs.items():
-            wb = run.wb
-            replay_html(lambda plant, wb=wb: populate_plant(plant, wb.subject, wb.config), run.time_s, run.positions,
-                        out / f"replay_{condition}.html", time_step_s=wb.config.time_step_s)
+            walking_replay(run, path=out / f"replay_{condition}.html")
+
+
+def walking_replay(run: WalkingRun, meshcat=None, path=None):
+    """One condition's run as a Meshcat recording in ``meshcat`` (a live viewer from ``StartMeshcat()``; default one
+    private to this process); with ``path``, also saved as standalone HTML. Returns the Meshcat."""
+    from hexo_drake.io.results import write_text
+    from hexo_drake.models.whole_body import populate_plant
+    from hexo_drake.visualization import record_replay
+
+    wb = run.wb
+    meshcat = record_replay(lambda plant: populate_plant(plant, wb.subject, wb.config), run.time_s, run.positions,
+                            meshcat, time_step_s=wb.config.time_step_s)
+    if path is not None:
+        write_text(Path(path), meshcat.StaticHtml())
+    return meshcat
