@@ -83,6 +83,24 @@ def test_held_out_calibration_lowers_the_error_against_tau_id(short_run):
     assert metrics["summary"]["abnormal"] == {"recordings": 0}
 
 
+def test_within_subject_calibration_is_judged_on_the_half_it_never_saw(short_run):
+    """Calibrated on the first half of each recording's interior, evaluated on the second: the calibration
+    ends at the midpoint, and lowers the error of the unseen half against τ_ID from the uncalibrated model's
+    (whose RMSE over the whole interior is ~10-20 N·m on these data: the pseudo-MVC drives the strong
+    gait2392 muscles far beyond an unloaded extension's torque)."""
+    table, metrics, _ = short_run
+    for name, recording in metrics["recordings"].items():
+        within = recording["within_subject_calibration"]
+        interior = recording["duration_s"] - 2 * EDGE_S
+        assert within["calibrated_until_s"] == pytest.approx(EDGE_S + interior / 2, abs=2e-3), name
+        part = table[table.recording == name]
+        second = part[(part.time_s >= part.time_s.iloc[0] + within["calibrated_until_s"])
+                      & (part.time_s <= part.time_s.iloc[-1] - EDGE_S)]
+        uncalibrated = np.sqrt(np.mean((second.tau_emg_Nm - second.tau_id_Nm) ** 2))
+        assert recording["tau_emg_within_subject_vs_id_Nm"]["rmse"] < uncalibrated, name
+    assert "tau_emg_within_subject_vs_id_Nm" in metrics["summary"]["held_out_normal"]
+
+
 def test_no_orthosis_forward_replay_of_tau_id_reproduces_the_angle(short_run):
     """τ_R = 0 and τ_ID of the measured angle: replaying τ_ID on the same leg must give back the angle.
     Open loop and undamped, it drifts by integration and differentiation error only; 1° RMS over

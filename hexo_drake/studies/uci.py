@@ -34,6 +34,12 @@ evaluated with a calibration on all N subjects (the population model applied to 
 to them). Duplicates (:func:`hexo_drake.io.uci_emg.find_duplicates`: 2Nsen holds 1Nsen's data) are
 dropped, the recording of the lower-numbered subject kept, and reported in ``metrics["dropped_duplicates"]``.
 
+Calibration within a subject (:attr:`UciScenario.within_subject`), the protocol of EMG-driven toolboxes
+(Lloyd & Besier 2003; CEINMS, Pizzolato et al. 2015: calibrated on some trials of the subject, validated on
+others): each recording's interior is split at its midpoint; the model is calibrated on the first half and
+evaluated on the second, which it never saw (``metrics["recordings"][name]["tau_emg_within_subject_vs_id_Nm"]``).
+The UCI data hold one seated recording per subject, so the halves stand for trials.
+
 Metrics are taken over each recording's interior, :data:`EDGE_S` away from its ends.
 """
 
@@ -114,6 +120,8 @@ class UciScenario:
       recording from its relaxed posture (:mod:`hexo_drake.goniometer`: the most flexed plateau moved
       onto the model's passive equilibrium), which uses no torque, so held-out recordings stay held
       out; a number sets one offset for every recording.
+    - ``within_subject``: also calibrate each recording on the first half of its interior and evaluate on the
+      second (module doc); default on.
     - ``recordings``: file stems to use (e.g. ``[1Nsen, 3Nsen]``; default every seated recording);
       ``max_duration_s``: each recording cut to its first seconds (short runs, tests).
     """
@@ -134,6 +142,7 @@ class UciScenario:
     recordings: list[str] | None = None
     max_duration_s: float | None = None
     extension_offset_deg: float | None = None
+    within_subject: bool = True
 
     def __post_init__(self):
         load_subject(self.subject)
@@ -262,11 +271,11 @@ def folds_of(subjects: list[str], folds: int) -> list[tuple[str, ...]]:
     return [tuple(subjects[k::folds]) for k in range(folds)]
 
 
-def calibration_segment(recording: PreparedRecording, scenario: UciScenario) -> Segment:
+def calibration_segment(recording: PreparedRecording, scenario: UciScenario, stop_s: float | None = None) -> Segment:
     """The calibration data of one recording: envelopes, θ, θ̇ and τ_ID at ``calibration_rate_hz`` over
-    its interior, cut to ``calibration_window_s``."""
+    its interior (up to ``stop_s`` if given), cut to ``calibration_window_s``."""
     start = recording.times[0] + EDGE_S
-    stop = recording.times[-1] - EDGE_S
+    stop = recording.times[-1] - EDGE_S if stop_s is None else stop_s
     if scenario.calibration_window_s is not None:
         stop = min(stop, start + scenario.calibration_window_s)
     chain = recording.chain.assign(time_s=recording.times)
@@ -309,8 +318,10 @@ def _summary(rows: list[dict]) -> dict:
     out = {"recordings": len(rows)}
     if not rows:
         return out
-    for key in ("tau_emg_vs_id_Nm", "tau_emg_calibrated_vs_id_Nm", "fd_emg_vs_measured_deg",
-                "fd_emg_calibrated_vs_measured_deg", "fd_id_vs_measured_deg"):
+    for key in ("tau_emg_vs_id_Nm", "tau_emg_calibrated_vs_id_Nm", "tau_emg_within_subject_vs_id_Nm",
+                "fd_emg_vs_measured_deg", "fd_emg_calibrated_vs_measured_deg", "fd_id_vs_measured_deg"):
+        if not all(key in row for row in rows):
+            continue
         out[key] = {}
         for stat in ("rmse", "nrmse", "r2"):
             values = np.array([row[key][stat] for row in rows])
@@ -365,6 +376,21 @@ def run_uci_study(data_dir, scenario: UciScenario = UciScenario(), progress=prin
                               "evaluations": result.evaluations, "wall_time_s": time.perf_counter() - started,
                               **result.parameters.as_dict(muscles.names)}
     lap("calibration")
+    within = {}
+    if scenario.within_subject:
+        for p in prepared:
+            progress(f"uci: {p.name}: calibration within the subject (first half) and its second half")
+            inside = p.interior()
+            middle = inside.start + (inside.stop - inside.start) // 2
+            result = calibrate([calibration_segment(p, scenario, stop_s=p.times[middle])], scenario.calibration_rate_hz,
+                               muscles, scenario.activation, inverse, scenario.calibration, scenario.tendon)
+            second = slice(middle, inside.stop)
+            torque = calibrated_torque(p, muscles, scenario, result.parameters)
+            within[p.name] = {"tau_emg_within_subject_vs_id_Nm": tracking_metrics(torque[second], p.tau_id[second]),
+                              "within_subject_calibration": {"calibrated_until_s": float(p.times[middle] - p.times[0]),
+                                                             "r2_after": result.r2_after,
+                                                             "on_bounds": list(result.on_bounds)}}
+        lap("calibration_within_subject")
 
     frames, per_recording = [], {}
     for p in prepared:
@@ -388,6 +414,7 @@ def run_uci_study(data_dir, scenario: UciScenario = UciScenario(), progress=prin
             "peak_abs_Nm": {"id": float(np.abs(p.tau_id[inside]).max()), "emg": float(np.abs(tau_emg[inside]).max()),
                             "emg_calibrated": float(np.abs(tau_cal[inside]).max())},
             "r_mV": p.chain.attrs["r_mV"],
+            **within.get(p.name, {}),
         }
         frame = pd.DataFrame({"recording": p.name, "subject": p.subject, "group": p.group, "fold": fold,
                               "time_s": p.times, "theta_measured_deg": theta_deg, "tau_id_Nm": p.tau_id,
@@ -450,6 +477,10 @@ def summary_lines(metrics: dict) -> list[str]:
             f"{stat('fd_emg_vs_measured_deg', 'rmse', 1)}° → calibrated "
             f"{stat('fd_emg_calibrated_vs_measured_deg', 'rmse', 1)}°, ID replay {stat('fd_id_vs_measured_deg', 'rmse', 2)}°"
             f"; open-loop replays that left the knee's range: {s['fd_diverged']}")
+        if "tau_emg_within_subject_vs_id_Nm" in s:
+            lines.append(f"  calibrated within the subject (first half of each recording, evaluated on the second): "
+                         f"τ_EMG vs τ_ID RMSE {stat('tau_emg_within_subject_vs_id_Nm', 'rmse', 1)} N·m, R² "
+                         f"{stat('tau_emg_within_subject_vs_id_Nm', 'r2', 2)}")
     lines.append("stage times: " + ", ".join(f"{k} {v:.1f} s" for k, v in metrics["runtime_s"].items()))
     return lines
 
