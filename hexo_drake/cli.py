@@ -507,6 +507,23 @@ def _reproduce_walking(args) -> None:
     _reproduce(args, WalkingScenario, run)
 
 
+def _reproduce_sit_to_stand(args) -> None:
+    from hexo_drake.studies.sit_to_stand import (SitToStandScenario, run_sit_to_stand_study, summary_lines,
+                                                 write_reproduction)
+
+    def run(scenario, out):
+        table, metrics, runs = run_sit_to_stand_study(scenario, progress=_progress)
+        write_reproduction(out, scenario, table, metrics, runs)
+        return summary_lines(metrics)
+
+    def with_chair(scenario):
+        if args.chair_height_m is None:
+            return scenario
+        return dataclasses.replace(scenario, chair=dataclasses.replace(scenario.chair, height_m=args.chair_height_m))
+
+    _reproduce(args, SitToStandScenario, run, with_chair)
+
+
 class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
     """argparse's defaults formatter: every option's help ends in its default, unless the help already
     states it (a default that is computed, or None: the help says what happens then); flags (off unless
@@ -799,6 +816,21 @@ def _parser() -> argparse.ArgumentParser:
     walking_study.add_argument("--overwrite", action="store_true", help="replace an existing results folder whole (default: refuse a non-empty --out)")
     walking_study.add_argument("--format", default="png", help="figure formats, comma-separated, of png, pdf, svg")
     walking_study.set_defaults(run=_reproduce_walking)
+    sts_study = reproduce_commands.add_parser(
+        "sit-to-stand", help="rising from a chair in the exoskeleton, without and with knee (and hip) assistance",
+        description="The whole-body human in the exoskeleton rises from a chair with the feet in place (a planned "
+                    "minimum-jerk rise, its inverse dynamics fed forward and tracked; the chair's seat and the floor "
+                    "in contact; seat-off detected), unassisted and with knee and knee + hip extension assistance; "
+                    "writes peak knee and hip moments (N·m/kg, the human's own), the device's share, seat-off, COM "
+                    "and COP (metrics.json), timeseries.parquet, fig_sit_to_stand.png and HTML replays.")
+    sts_study.add_argument("--scenario", default=None, help="scenario YAML (default: built-in defaults; see "
+                                                            "experiments/sit_to_stand.yaml)")
+    sts_study.add_argument("--chair-height-m", type=float, default=None,
+                           help="the chair's seat height (m; default: the scenario's, 0.45)")
+    sts_study.add_argument("--out", required=True, help="results folder")
+    sts_study.add_argument("--overwrite", action="store_true", help="replace an existing results folder whole (default: refuse a non-empty --out)")
+    sts_study.add_argument("--format", default="png", help="figure formats, comma-separated, of png, pdf, svg")
+    sts_study.set_defaults(run=_reproduce_sit_to_stand)
     for each in _parsers(parser):
         each.formatter_class = _HelpFormatter
     return parser

@@ -7,6 +7,7 @@ import pandas as pd
 
 from hexo_drake.studies.balance import BalanceScenario, run_balance_study
 from hexo_drake.studies.knee import KneeScenario, run_knee_study
+from hexo_drake.studies.sit_to_stand import SitToStandScenario, run_sit_to_stand_sweep
 from hexo_drake.studies.walking import WalkingScenario, run_walking_sweep
 
 
@@ -25,4 +26,5 @@ STUDIES: dict[str, Study] = {
     "knee": Study(KneeScenario, run_knee_study, seed_fields=("measurement.seed",)),
     "balance": Study(BalanceScenario, run_balance_study, seed_fields=("seed",)),
     "walking": Study(WalkingScenario, run_walking_sweep),
+    "sit-to-stand": Study(SitToStandScenario, run_sit_to_stand_sweep),
 }

@@ -1,0 +1,123 @@
+"""Sit-to-stand (issue 12): the planned rise's kinematics and loads, the assistance and its limits, bad input, and
+(slow) the simulated rise's physics."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from hexo_drake.cli import main
+from hexo_drake.control.sit_to_stand import (Assistance, Chair, ankle_height_m, assistance_command, body_weight_N,
+                                             motion_inverse_dynamics, plan_motion)
+from hexo_drake.errors import HexoInputError
+from hexo_drake.models.whole_body import ExoParameters
+from hexo_drake.studies.sit_to_stand import SitToStandScenario, condition_metrics, prepare, simulate, whole_body
+
+SCENARIO = SitToStandScenario(replay=False)
+
+
+@pytest.fixture(scope="module")
+def planned():
+    wb = whole_body(SCENARIO)
+    plan = plan_motion(wb, SCENARIO.chair, SCENARIO.motion)
+    return wb, plan, motion_inverse_dynamics(wb, SCENARIO.chair, plan)
+
+
+def test_feet_stay_on_the_floor_and_the_thighs_on_the_seat_until_seat_off(planned):
+    wb, plan, _ = planned
+    plant = wb.plant
+    context = plant.CreateDefaultContext()
+    frame = plant.GetBodyByName("foot_r", wb.human).body_frame()
+    thigh = plant.GetBodyByName("thigh_r", wb.human).body_frame()
+    for k in range(0, len(plan.time_s), 25):
+        plant.SetPositions(context, wb.human, plan.q[k])
+        ankle = plant.CalcPointsPositions(context, frame, np.zeros(3), plant.world_frame())[:, 0]
+        np.testing.assert_allclose(ankle[[0, 2]], [0.0, ankle_height_m(wb)], atol=1e-9)  # feet in place
+        seat = plant.CalcPointsPositions(context, thigh, SCENARIO.chair.seat_point_in_thigh(), plant.world_frame())[2, 0]
+        if plan.time_s[k] <= plan.seat_off_s:
+            assert seat == pytest.approx(SCENARIO.chair.height_m, abs=1e-9)
+    # the plan's rates are its positions' derivatives (finite differences, O(h²) on the smooth plan)
+    h = plan.time_s[1] - plan.time_s[0]
+    np.testing.assert_allclose(np.gradient(plan.q, h, axis=0)[2:-2], plan.v[2:-2], atol=0.02)
+
+
+def test_plan_loads_balance_the_body(planned):
+    wb, plan, tau = planned
+    weight = body_weight_N(wb)
+    # seated at rest: chair + floor carry the weight exactly, and the floating base needs no residual
+    assert plan.chair_force_N[0] + plan.ground_force_N[0, 1] == pytest.approx(weight, rel=1e-9)
+    assert plan.chair_force_N[0] > 0.3 * weight  # seated, the chair carries most of the body
+    assert np.abs(tau[:, :3]).max() < 1e-6 * weight
+    after = plan.time_s >= plan.seat_off_s
+    assert np.all(plan.chair_force_N[after] == 0.0) and 0 < plan.seat_off_s < SCENARIO.motion.duration_s
+    assert np.all((plan.cop_x_m[after] >= plan.heel_x_m) & (plan.cop_x_m[after] <= plan.toe_x_m))
+    # standing at the end: the floor carries the weight, COP under the COM (5 cm ahead of the ankles)
+    assert plan.ground_force_N[-1, 1] == pytest.approx(weight, rel=1e-6)
+    assert plan.cop_x_m[-1] == pytest.approx(0.05, abs=1e-3)
+
+
+def test_peak_knee_moment_within_published_range(planned):
+    wb, _, tau = planned
+    peak = tau[:, 4].max() / wb.subject.mass_kg  # knee_r: extension > 0
+    assert 0.5 <= peak <= 2.0  # Yoshioka et al. 2007: 0.51-1.97 N·m/kg over healthy adults' rise patterns
+
+
+def test_assistance_takes_its_fraction_of_the_extensor_moments(planned):
+    wb, plan, tau = planned
+    command = assistance_command(Assistance(knee_fraction=0.25, hip_fraction=0.2), tau, plan, SCENARIO.actuators)
+    np.testing.assert_allclose(command[:, 1], 0.25 * np.maximum(tau[:, 4], 0.0))
+    np.testing.assert_allclose(command[:, 0], 0.2 * np.minimum(tau[:, 3], 0.0))
+    assert np.all(command[:, [2, 5]] == 0.0)  # no ankle assistance
+    human = tau[:, 4] - command[:, 1]
+    assert human.max() == pytest.approx(0.75 * tau[:, 4].max(), rel=1e-9)
+
+
+def test_assistance_beyond_the_actuators_is_refused(planned):
+    _, plan, tau = planned
+    with pytest.raises(HexoInputError, match="knee_fraction 0.6 asks exo_knee_r .* beyond the actuators"):
+        assistance_command(Assistance(knee_fraction=0.6), tau, plan, SCENARIO.actuators)
+
+
+@pytest.mark.parametrize("height, message", [(0.8, "above what the seated legs reach"),
+                                             (0.30, "outside the human's"), (0.01, "below the knees")])
+def test_chair_the_subject_cannot_rise_from(height, message):
+    wb = whole_body(SCENARIO)
+    with pytest.raises(HexoInputError, match=message):
+        plan_motion(wb, Chair(height_m=height), SCENARIO.motion)
+
+
+def test_the_h2_hip_range_stops_the_rise():
+    scenario = dataclasses.replace(SCENARIO, exo=ExoParameters())
+    with pytest.raises(HexoInputError, match="exoskeleton's range"):
+        prepare(scenario)
+
+
+def test_cli_bad_chair_is_one_line_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "sts"
+    assert main(["reproduce", "sit-to-stand", "--chair-height-m", "0.8", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "chair.height_m 0.8" in err[0]
+    assert not out.exists()
+
+
+@pytest.mark.slow
+def test_simulated_rise():
+    scenario = dataclasses.replace(SCENARIO, conditions=["unassisted", "knee_assist"])
+    wb, plan, tau, commands = prepare(scenario)
+    runs = {c: condition_metrics(simulate(scenario, wb, plan, tau, commands[c], c)) for c in scenario.conditions}
+    weight = runs["unassisted"]["body_weight_N"]
+    for m in runs.values():
+        # seated: chair + floor = weight + m·z̈_COM (5 %: contact impulses per 5 ms step against the centred second
+        # difference of the sampled COM height)
+        assert m["seated_vertical_force_minus_dynamics_over_weight_max"] < 0.05
+        assert m["seat_off_s"] is not None and m["chair_force_after_seat_off_max_N"] < 0.01 * weight
+        assert m["com_over_feet_at_end"]
+        assert max(m["joint_rmse_deg"].values()) < 2.0
+    unassisted = runs["unassisted"]["joints"]["knee"]["peak_human_moment_Nm_per_kg"]
+    assert 0.5 <= unassisted <= 2.0
+    assisted = runs["knee_assist"]["joints"]["knee"]
+    reduction = 1 - assisted["peak_human_moment_Nm_per_kg"] / unassisted
+    # the human's peak falls by the device's share of the knee moment at it (3 points: the tracking's PD and the
+    # seat's load differ between the runs by a few N·m, ≈ 3 % of the ≈ 97 N·m peak)
+    assert assisted["device_share_at_peak"] > 0.15
+    assert reduction == pytest.approx(assisted["device_share_at_peak"], abs=0.03)
