@@ -2,7 +2,7 @@
 # on the whole-body human built from the imported subject01 model, without the exoskeleton, wearing it
 # unpowered (transparent: zero device torque) and with its gait-phase-timed hip/knee assistance. Every key
 # optional, checked strictly. See hexo_drake/studies/walking.py, hexo_drake/control/walking.py and
-# hexo_drake/control/gait_assistance.py. SI units: m, s, N, N·m, rad; the assistance's phases in % of the cycle.
+# hexo_drake/control/gait_assistance.py. SI units: m, s, N, N·m, rad.
 trial: subject01
 height_m: 1.80
 conditions: [no_device, transparent, phase_assist]
@@ -11,11 +11,11 @@ gains:
   joint_damping_Nms_per_rad: 3000.0
   residual_stiffness: [10000.0, 10000.0, 1000.0]
   residual_damping: [1200.0, 1200.0, 75.0]
+# the assistance: these fractions of the trial's own hip and knee moments over the gait cycle (its inverse
+# dynamics averaged over its strides), timed by the device's foot switches
 assistance:
-  bumps:
-    - {joint: hip, start_pct: 0.0, end_pct: 30.0, peak_Nm: -10.0}
-    - {joint: hip, start_pct: 45.0, end_pct: 70.0, peak_Nm: 10.0}
-    - {joint: knee, start_pct: 0.0, end_pct: 20.0, peak_Nm: 8.0}
+  hip_fraction: 0.25
+  knee_fraction: 0.25
   switch_threshold_N: 20.0
   initial_stride_s: 1.1
   debounce_s: 0.04

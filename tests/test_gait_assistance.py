@@ -1,5 +1,6 @@
-"""The gait-phase-timed assistance (hexo_drake.control.gait_assistance): the profile in closed form, the
-actuator-limit check, and in the walking simulation the device's phase estimate from its own foot switches."""
+"""The gait-phase-timed assistance (hexo_drake.control.gait_assistance): the profile (a fraction of a normative
+moment table) in closed form, the table from a trial's strides, the actuator-limit check, and in the walking
+simulation the device's phase estimate from its own foot switches and the human's moments it lowers."""
 
 import math
 
@@ -7,60 +8,89 @@ import numpy as np
 import pytest
 
 from hexo_drake.cli import main
-from hexo_drake.control.gait_assistance import AssistanceBump, GaitAssistanceParameters, profile
+from hexo_drake.control.gait_assistance import CYCLE_POINTS, AssistanceProfile, GaitAssistanceParameters
 from hexo_drake.errors import HexoInputError
-from hexo_drake.gait_events import stance_phases
-from hexo_drake.io.reference_trial import load_reference_trial
-from hexo_drake.studies.walking import WalkingScenario, run_walking_study, simulate_walking
+from hexo_drake.gait_events import StancePhase, stance_phases
+from hexo_drake.models.whole_body import HUMAN_JOINTS
+from hexo_drake.studies.walking import WalkingScenario, normative_moments, run_walking_study
+
+PERCENT = np.arange(CYCLE_POINTS)
 
 
-def test_profile_is_a_raised_cosine():
-    """Zero outside [start, end], the peak at the middle, the mean over the bump half the peak; bumps add."""
-    bump = AssistanceBump("hip", 20.0, 60.0, 12.0)
-    phase = np.linspace(0.0, 1.0, 100001)
-    torque = profile([bump], "hip", phase)
-    assert np.all(torque[(phase < 0.2) | (phase > 0.6)] == 0)
-    assert profile([bump], "hip", [0.4])[0] == pytest.approx(12.0, abs=1e-12)
-    inside = (phase >= 0.2) & (phase <= 0.6)
-    assert torque[inside].mean() == pytest.approx(6.0, rel=1e-3)
-    assert np.all(profile([bump], "knee", phase) == 0)
-    other = AssistanceBump("hip", 30.0, 50.0, -4.0)
-    np.testing.assert_allclose(profile([bump, other], "hip", phase), torque + profile([other], "hip", phase))
+def _table(peak: float) -> dict:
+    return {"hip": peak * np.cos(2 * np.pi * PERCENT / 100), "knee": -0.5 * peak * np.sin(2 * np.pi * PERCENT / 100)}
+
+
+def test_profile_is_the_fraction_of_the_table_linear_and_periodic():
+    """τ(φ) = f · M̄(φ): at the knots the table times the fraction, linear between them, 100 % = 0 %."""
+    profile = AssistanceProfile(GaitAssistanceParameters(hip_fraction=0.2, knee_fraction=0.3), _table(10.0))
+    np.testing.assert_allclose(profile.torque("hip", PERCENT / 100), 2.0 * np.cos(2 * np.pi * PERCENT / 100),
+                               atol=1e-12)
+    np.testing.assert_allclose(profile.torque("knee", PERCENT / 100), -1.5 * np.sin(2 * np.pi * PERCENT / 100),
+                               atol=1e-12)
+    assert profile.torque("hip", 1.0) == pytest.approx(profile.torque("hip", 0.0), abs=1e-12)
+    mid = profile.torque("knee", 0.125)  # halfway between the 12 % and 13 % knots
+    assert mid == pytest.approx(0.5 * (profile.table["knee"][12] + profile.table["knee"][13]), abs=1e-12)
+
+
+def test_normative_moments_average_the_strides_of_both_legs():
+    """A moment periodic over each leg's stride (strides of different lengths, the left a half cycle later) comes
+    back as its 100-point cycle; the legs' offsets of ±1 N·m average out. Linear interpolation on a 1 ms grid:
+    error ≤ h²·max|M''|/8 ≈ 2e-4 N·m for a 1 s stride of 10 N·m amplitude."""
+    time_s = np.arange(0.0, 4.0, 0.001)
+    strikes = {"right": [0.3, 1.3, 2.4], "left": [0.8, 1.85, 2.95]}
+
+    def phase_of(t, s):
+        k = np.clip(np.searchsorted(s, t, side="right") - 1, 0, len(s) - 2)
+        return (t - np.asarray(s)[k]) / np.diff(s)[k]
+
+    tau = np.zeros((len(time_s), len(HUMAN_JOINTS)))
+    for side, offset in (("r", 1.0), ("l", -1.0)):
+        phase = phase_of(time_s, strikes["right" if side == "r" else "left"])
+        tau[:, HUMAN_JOINTS.index(f"hip_{side}")] = 10 * np.cos(2 * np.pi * phase) + offset
+        tau[:, HUMAN_JOINTS.index(f"knee_{side}")] = -5 * np.sin(2 * np.pi * phase) + offset
+    measured = {foot: [StancePhase(t, t + 0.6) for t in s] for foot, s in strikes.items()}
+    table = normative_moments(time_s, tau, measured)
+    for joint, expected in _table(10.0).items():
+        np.testing.assert_allclose(table[joint], expected, atol=1e-3)
 
 
 def test_profile_beyond_the_actuators_is_refused():
-    GaitAssistanceParameters().check_limit(35.0)  # the default is within the Exo-H3-like ±35 N·m
-    with pytest.raises(HexoInputError, match="hip profile peaks at 40 N·m.*torque_limit_Nm"):
-        GaitAssistanceParameters(bumps=[AssistanceBump("hip", 0.0, 40.0, 40.0)]).check_limit(35.0)
-    overlapping = [AssistanceBump("knee", 0.0, 40.0, 20.0), AssistanceBump("knee", 10.0, 30.0, 20.0)]
-    with pytest.raises(HexoInputError, match="knee profile peaks at 40"):
-        GaitAssistanceParameters(bumps=overlapping).check_limit(35.0)
-    with pytest.raises(HexoInputError, match="joint must be one of"):
-        AssistanceBump("ankle", 0.0, 10.0, 1.0)
-    with pytest.raises(HexoInputError, match="start_pct < end_pct"):
-        AssistanceBump("hip", 50.0, 10.0, 1.0)
+    AssistanceProfile(GaitAssistanceParameters(), _table(100.0)).check_limit(35.0)  # 25 %: 25 N·m within ±35 N·m
+    with pytest.raises(HexoInputError, match=r"hip profile \(assistance.hip_fraction 0.5 of a 100 N·m peak moment\) "
+                                             r"peaks at 50 N·m.*torque_limit_Nm.*hip_fraction ≤ 0.35"):
+        AssistanceProfile(GaitAssistanceParameters(hip_fraction=0.5), _table(100.0)).check_limit(35.0)
+    with pytest.raises(HexoInputError, match="knee_fraction must be in"):
+        GaitAssistanceParameters(knee_fraction=1.5)
+    with pytest.raises(HexoInputError, match="normative knee moment must be 100 finite"):
+        AssistanceProfile(GaitAssistanceParameters(), {"hip": np.zeros(100), "knee": np.zeros(101)})
 
 
 def test_an_assistance_beyond_the_actuators_is_one_error_before_anything_runs(tmp_path):
+    """The trial's knee moment peaks above 35 N·m (the sagittal knee moment of walking, ≈ 0.5-1 N·m/kg; Winter
+    2009, ch. 5), so all of it is beyond the actuators."""
     scenario = tmp_path / "walking.yaml"
-    scenario.write_text("conditions: [phase_assist]\nassistance:\n  bumps:\n"
-                        "    - {joint: hip, start_pct: 0.0, end_pct: 30.0, peak_Nm: -50.0}\n")
+    scenario.write_text("conditions: [phase_assist]\nassistance:\n  knee_fraction: 1.0\n")
     out = tmp_path / "out"
     assert main(["reproduce", "walking", "--scenario", str(scenario), "--out", str(out)]) == 2
     assert not out.exists()
-    with pytest.raises(HexoInputError, match="beyond the actuators' limit"):
-        run_walking_study(WalkingScenario(conditions=["phase_assist"], assistance=GaitAssistanceParameters(
-            bumps=[AssistanceBump("hip", 0.0, 30.0, -50.0)])))
+
+
+@pytest.fixture(scope="module")
+def assisted():
+    scenario = WalkingScenario(conditions=["transparent", "phase_assist"], replay=False)
+    return scenario, *run_walking_study(scenario)
 
 
 @pytest.mark.slow
-def test_the_device_times_its_assistance_from_its_own_foot_switches():
+def test_the_device_times_its_assistance_from_its_own_foot_switches(assisted):
     """The phase restarts at each heel strike of the foot plate (its vertical ground force through 20 N for at
     least the 40 ms debounce; the scuffs of the swing foot are shorter): once confirmed, the phase is the time since
     the closure over the stride (walking: 0.9-1.6 s), within a step of debounce / stride; it runs at one stride per
     last stride time, and the command is the profile at the estimated phase."""
-    scenario = WalkingScenario(conditions=["phase_assist"], replay=False)
-    run = simulate_walking(scenario, load_reference_trial(), "phase_assist")
+    scenario, _, _, runs = assisted
+    run = runs["phase_assist"]
+    profile = run.profile
     h = run.wb.plant.time_step()
     phase, command = run.assistance[:, :2], run.assistance[:, 2:]
     for i, side in enumerate(("r", "l")):
@@ -73,9 +103,27 @@ def test_the_device_times_its_assistance_from_its_own_foot_switches():
             assert debounce / 1.6 - h / 0.9 <= phase[k, i] <= debounce / 0.9 + 2 * h / 0.9
         known = np.isfinite(phase[:, i])
         for j, joint in ((0, "hip"), (1, "knee")):
-            np.testing.assert_allclose(command[known, 3 * i + j],
-                                       profile(scenario.assistance.bumps, joint, phase[known, i]), atol=1e-12)
+            np.testing.assert_allclose(command[known, 3 * i + j], profile.torque(joint, phase[known, i]), atol=1e-12)
         rising = np.diff(phase[:, i])
         steady = known[1:] & known[:-1] & (rising > 0) & (phase[1:, i] < 1.0)
         assert np.all(rising[steady] * 1.0 / h > 0.5) and np.all(rising[steady] / h < 2.0)  # 1/stride, ≈ 1/1.2 s
     assert not math.isnan(float(np.nanmax(np.abs(command))))
+
+
+@pytest.mark.slow
+def test_the_assistance_lowers_the_assisted_joints_human_moment(assisted):
+    """The device supplies part of the joint's moment, so the human moving the same way supplies less. As a gait
+    lab measures it (the motion's inverse dynamics minus the device's torque) every assisted joint's moment RMS
+    over the gait cycle is below the unpowered device's: RMS(M − τ) < RMS(M) as 2⟨M, τ⟩ > ⟨τ, τ⟩, τ a quarter of
+    M's shape. The simulated human's own torque carries besides the tracking feedback, which differs between the
+    runs with the contacts' timing; its change opposes the device's torque (a positive regression coefficient of
+    −Δτ_human on Δτ_device; 1 if the tracking were exact and the runs' contacts identical)."""
+    _, table, metrics, _ = assisted
+    change = metrics["phase_assist_id_biological_moment_change_pct"]
+    assert metrics["phase_assist_lowers_assisted_id_biological_moments"]
+    unpowered, powered = (table[table.condition == c] for c in ("transparent", "phase_assist"))
+    for joint in ("hip_r", "knee_r", "hip_l", "knee_l"):
+        assert change[joint] < 0
+        d_human = powered[f"{joint}_moment_Nm"].to_numpy() - unpowered[f"{joint}_moment_Nm"].to_numpy()
+        d_device = powered[f"exo_{joint}_torque_Nm"].to_numpy() - unpowered[f"exo_{joint}_torque_Nm"].to_numpy()
+        assert -(d_human @ d_device) / (d_device @ d_device) > 0

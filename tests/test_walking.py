@@ -4,11 +4,13 @@ and the issue's targets it reaches, the heel-strike reset map against the contac
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from hexo_drake.cli import main
+from hexo_drake.config import load_typed
 from hexo_drake.control.walking import (HUMAN_COORDINATES, SIDES, TrackingGains, WalkingTracker, contact_consistent,
                                         on_foot_plates, plant_coordinates, reference_inverse_dynamics,
                                         walking_reference)
@@ -158,6 +160,10 @@ def test_scenario_fields_are_checked():
         WalkingScenario(time_step_s=0.05)
     with pytest.raises(HexoInputError, match="cuff_kind"):
         WalkingScenario(cuff_kind="glued")
+
+
+def test_the_shipped_scenario_is_the_defaults():
+    assert load_typed(Path(__file__).parents[1] / "experiments" / "walking.yaml", WalkingScenario) == WalkingScenario()
 
 
 @pytest.fixture(scope="module")

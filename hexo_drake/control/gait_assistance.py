@@ -1,15 +1,20 @@
 """Gait-phase-timed hip/knee assistance of the exoskeleton, driven by the device's own sensors: a foot switch
 under each foot plate (the plate's vertical ground force above a threshold) marks heel strikes — a closure that
 lasts ``debounce_s``, dated to when it closed (a brief touch of the swing foot, a scuff, is not one); the gait
-phase of each leg is the time since its last heel strike over its last stride time; the command is a sum of
-raised-cosine torque bumps over the phase.
+phase of each leg is the time since its last heel strike over its last stride time; the command is the profile at
+that phase.
 
-The default profile (ASSUMED, no datasheet or protocol at hand): hip extension in early stance (0-30 % of the
-cycle, −10 N·m), hip flexion around toe-off (45-70 %, +10 N·m) and knee extension over loading response
-(0-20 %, +8 N·m) — the sign and timing of the walking human's own moments in those phases (hip extension, hip
-flexion at push-off, knee extension in loading; Winter 2009, Biomechanics and Motor Control of Human Movement,
-ch. 5, gait moment profiles), peaks under a third of the actuators' ±35 N·m. Joint signs: the whole body's
-(hip > 0 flexion, knee > 0 extension).
+The profile (:class:`AssistanceProfile`): a fraction of a normative joint moment over the gait cycle, τ_exo(φ) =
+f_j · M̄_j(φ) — the device supplies part of the moment the walking human produces, with its sign and timing, as
+the biological-moment-shaped profiles of exoskeleton studies do (e.g. Zhang et al. 2017, Science 356:1280-1284,
+ankle; Ding et al. 2018, Sci Robot 3:eaar5438, hip). The wearer then keeps the joint's total moment and lowers
+their own by the device's part (Lewis & Ferris 2011, J Biomech 44:789-793, "Invariant hip moment pattern while
+walking with a robotic hip exoskeleton"). M̄_j: a 100-point table (0, 1, …, 99 % of the cycle, periodic) the
+study builds at set-up (the walking study: the reference trial's own inverse-dynamics moments averaged over its
+strides); the device indexes it by its estimated phase only, no knowledge of the step ahead. Signs: the whole
+body's (hexo_drake.models.whole_body: hip > 0 flexion, knee > 0 extension). A profile beyond the actuators'
+torque limit is refused (:meth:`AssistanceProfile.check_limit`); within it, the actuator model
+(hexo_drake.models.exo_actuators) still saturates the command on its torque-speed curve.
 """
 
 import dataclasses
@@ -23,80 +28,80 @@ from hexo_drake.errors import HexoInputError
 
 JOINTS = ("hip", "knee")
 SIDES = ("r", "l")
-
-
-@dataclasses.dataclass(frozen=True)
-class AssistanceBump:
-    """A torque ``peak_Nm`` (whole-body joint signs) on ``joint`` of both legs, a raised cosine from ``start_pct``
-    to ``end_pct`` of that leg's gait cycle."""
-
-    joint: str
-    start_pct: float
-    end_pct: float
-    peak_Nm: float
-
-    def __post_init__(self):
-        if self.joint not in JOINTS:
-            raise HexoInputError(f"assistance bump: joint must be one of {list(JOINTS)}, got {self.joint!r}")
-        if not 0 <= self.start_pct < self.end_pct <= 100:
-            raise HexoInputError(f"assistance bump: need 0 <= start_pct < end_pct <= 100, got {self.start_pct}, "
-                                 f"{self.end_pct}")
+CYCLE_POINTS = 100
+"""The normative table's points: 0, 1, …, 99 % of the gait cycle."""
 
 
 @dataclasses.dataclass(frozen=True)
 class GaitAssistanceParameters:
-    """The profile (module doc), the foot switch's threshold (ASSUMED 20 N, as the gait events of the GRF) and
-    the stride time assumed until a leg has had two heel strikes (ASSUMED 1.1 s: walking at ≈ 1.2 m/s; Perry &
-    Burnfield 2010, Gait Analysis, ch. 1), the debounce (ASSUMED 40 ms: longer than the swing foot's scuffs seen in
-    the walking simulation, ≤ 32 ms, far shorter than a stance, ≥ 0.5 s). The phase stops at 100 % (no torque)
-    until the next heel strike."""
+    """The profile's fractions of the normative moment per joint (ASSUMED 25 %: a part of the human's moment,
+    not all of it; on the shipped trial its peaks, 12-13 N·m, are well within the ±35 N·m actuators), the foot
+    switch's threshold (ASSUMED 20 N, as the gait events of the GRF) and the stride time assumed until a leg has
+    had two heel strikes (ASSUMED 1.1 s: walking at ≈ 1.2 m/s; Perry & Burnfield 2010, Gait Analysis, ch. 1), the
+    debounce (ASSUMED 40 ms: longer than the swing foot's scuffs seen in the walking simulation, ≤ 32 ms, far
+    shorter than a stance, ≥ 0.5 s). The phase stops at 100 % (the table's 0 % value) until the next heel
+    strike."""
 
-    bumps: list[AssistanceBump] = dataclasses.field(default_factory=lambda: [
-        AssistanceBump("hip", 0.0, 30.0, -10.0), AssistanceBump("hip", 45.0, 70.0, 10.0),
-        AssistanceBump("knee", 0.0, 20.0, 8.0)])
+    hip_fraction: float = 0.25
+    knee_fraction: float = 0.25
     switch_threshold_N: float = 20.0
     initial_stride_s: float = 1.1
     debounce_s: float = 0.04
 
     def __post_init__(self):
+        for joint in JOINTS:
+            fraction = getattr(self, f"{joint}_fraction")
+            if not 0 <= fraction <= 1:
+                raise HexoInputError(f"gait assistance: {joint}_fraction must be in [0, 1] (a part of the human's "
+                                     f"moment), got {fraction}")
         if not self.switch_threshold_N > 0 or not self.initial_stride_s > 0 or not self.debounce_s >= 0:
             raise HexoInputError("gait assistance: switch_threshold_N and initial_stride_s must be > 0, debounce_s "
                                  ">= 0")
 
+
+class AssistanceProfile:
+    """τ_exo,j(φ) = f_j · M̄_j(φ) (module doc): ``normative_Nm`` joint → the :data:`CYCLE_POINTS`-point normative
+    moment (N·m, whole-body signs), interpolated linearly and periodically in the phase φ (0-1)."""
+
+    def __init__(self, parameters: GaitAssistanceParameters, normative_Nm: dict[str, np.ndarray]):
+        self.fractions = {j: getattr(parameters, f"{j}_fraction") for j in JOINTS}
+        self.normative = {j: np.asarray(normative_Nm[j], float) for j in JOINTS}
+        for j, values in self.normative.items():
+            if values.shape != (CYCLE_POINTS,) or not np.all(np.isfinite(values)):
+                raise HexoInputError(f"gait assistance: the normative {j} moment must be {CYCLE_POINTS} finite "
+                                     f"values (0-99 % of the cycle), got shape {values.shape}")
+        self.table = {j: self.fractions[j] * self.normative[j] for j in JOINTS}
+
+    def torque(self, joint: str, phase) -> np.ndarray:
+        """The torque (N·m) of ``joint`` at gait phase ``phase`` (0-1, array)."""
+        knots = np.arange(CYCLE_POINTS + 1) / CYCLE_POINTS
+        return np.interp(np.asarray(phase, float), knots, np.r_[self.table[joint], self.table[joint][0]])
+
     def check_limit(self, torque_limit_Nm: float) -> None:
-        """Bad input when the profile asks a joint for more than the actuators' limit (overlapping bumps add)."""
-        phase = np.linspace(0.0, 1.0, 1001)
+        """Bad input when the profile asks a joint for more than the actuators' limit (the table's peak: the
+        interpolation's extremes are at its knots)."""
         for joint in JOINTS:
-            peak = np.abs(profile(self.bumps, joint, phase)).max()
+            peak, normative = np.abs(self.table[joint]).max(), np.abs(self.normative[joint]).max()
             if peak > torque_limit_Nm:
-                raise HexoInputError(f"gait assistance: the {joint} profile peaks at {peak:.4g} N·m, beyond the "
-                                     f"actuators' limit of {torque_limit_Nm:g} N·m (actuators.torque_limit_Nm)")
-
-
-def profile(bumps, joint: str, phase) -> np.ndarray:
-    """The torque (N·m) of ``joint`` at gait phase ``phase`` (0-1, array)."""
-    phase = np.asarray(phase, float)
-    out = np.zeros_like(phase)
-    for bump in bumps:
-        if bump.joint != joint:
-            continue
-        a, b = bump.start_pct / 100, bump.end_pct / 100
-        inside = (phase >= a) & (phase <= b)
-        out += np.where(inside, bump.peak_Nm * 0.5 * (1 - np.cos(2 * np.pi * (phase - a) / (b - a))), 0.0)
-    return out
+                raise HexoInputError(
+                    f"gait assistance: the {joint} profile (assistance.{joint}_fraction {self.fractions[joint]:g} of "
+                    f"a {normative:.4g} N·m peak moment) peaks at {peak:.4g} N·m, beyond the actuators' limit of "
+                    f"{torque_limit_Nm:g} N·m (actuators.torque_limit_Nm); expected {joint}_fraction ≤ "
+                    f"{torque_limit_Nm / normative:.3g}")
 
 
 class GaitPhaseAssistance(LeafSystem):
     """The device's gait-phase-timed assistance (module doc). Input ``contact_results`` (the plant's: the foot
     switches read the plates' ground force); discrete state per leg [last heel strike time, stride time, time the
     switch closed (NaN while open), closure counted (−1 before the first reading: a foot loaded then is in
-    stance, not striking)], updated every ``period_s``; output ``command`` (6: the device's joint torques, order hip, knee,
-    ankle right then left; ankle 0) and ``phase`` (2: each leg's gait phase, 0-1, NaN before its first heel
-    strike)."""
+    stance, not striking)], updated every ``period_s``; output ``command`` (6: the device's joint torques,
+    ``profile`` at each leg's phase, order hip, knee, ankle right then left; ankle 0) and ``phase`` (2: each
+    leg's gait phase, 0-1, NaN before its first heel strike)."""
 
-    def __init__(self, parameters: GaitAssistanceParameters, plates: dict[str, int], ground: int, period_s: float):
+    def __init__(self, parameters: GaitAssistanceParameters, profile: AssistanceProfile, plates: dict[str, int],
+                 ground: int, period_s: float):
         super().__init__()
-        self._p, self._plates, self._ground = parameters, plates, ground
+        self._p, self._profile, self._plates, self._ground = parameters, profile, plates, ground
         self._contacts = self.DeclareAbstractInputPort("contact_results", Value(ContactResults()))
         initial = np.array([np.nan, parameters.initial_stride_s, np.nan, -1.0] * len(SIDES))  # −1: not yet read
         self._state = self.DeclareDiscreteState(BasicVector(initial))
@@ -151,6 +156,6 @@ class GaitPhaseAssistance(LeafSystem):
         command = np.zeros(6)
         for i, phase in enumerate(self._phases(context)):
             if np.isfinite(phase):
-                command[3 * i] = profile(self._p.bumps, "hip", phase)
-                command[3 * i + 1] = profile(self._p.bumps, "knee", phase)
+                command[3 * i] = self._profile.torque("hip", phase)
+                command[3 * i + 1] = self._profile.torque("knee", phase)
         output.SetFromVector(command)

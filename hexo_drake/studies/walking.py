@@ -20,9 +20,16 @@ Each condition reports (``metrics.json``):
 - the impact reset map (seed Eqs. 3-4, :mod:`hexo_drake.dynamics.impacts`) at each simulated heel strike against
   the contact solver's velocity jump (:func:`heel_strike_impacts`);
 - the human joint moments' RMS (over the trial, and over the gait cycle, on which the change with the device worn
-  unpowered and with the assistance is reported in %), the device's torques and the peak cuff force.
+  unpowered and with the assistance is reported in %), the device's torques and the peak cuff force; the same
+  changes of the moments a gait lab would compute, the motion's inverse dynamics minus the device's torque
+  (:func:`id_biological_moment`, ``*_id_biological_moment_change_pct``).
 
-Bad input: a reference trial with no heel strike is one error before anything runs.
+The assistance's profile (``assistance_profile`` in ``metrics.json``): its fractions of the trial's own hip and knee
+moments (the human's inverse dynamics of the reference without the device, averaged over the trial's strides of
+both legs into a 100-point gait cycle, :func:`normative_moments`), built once at set-up.
+
+Bad input: a reference trial with no heel strike, an assistance profile beyond the actuators' torque limit: one
+error before anything runs.
 """
 
 import dataclasses
@@ -38,7 +45,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from hexo_drake.control.gait_assistance import GaitAssistanceParameters, GaitPhaseAssistance
+from hexo_drake.control.gait_assistance import JOINTS as ASSISTED_JOINTS
+from hexo_drake.control.gait_assistance import (CYCLE_POINTS, AssistanceProfile, GaitAssistanceParameters,
+                                                GaitPhaseAssistance)
 from hexo_drake.control.walking import (HUMAN_COORDINATES, SIDES, TrackingGains, WalkingReference, WalkingTracker,
                                         foot_bodies, on_foot_plates, plant_coordinates, reference_inverse_dynamics,
                                         walking_reference)
@@ -149,6 +158,8 @@ class WalkingRun:
     wall_s: float
     cpu_s: float
     """the simulation loop's wall and CPU time (s)."""
+    profile: AssistanceProfile | None = None
+    """the gait-phase-timed assistance's profile (with it)."""
 
 
 def subject_of(trial: ReferenceTrial, height_m: float) -> Subject:
@@ -164,13 +175,51 @@ def whole_body(scenario: WalkingScenario, trial: ReferenceTrial, condition: str)
     return build_whole_body(subject_of(trial, scenario.height_m), config)
 
 
+def normative_moments(time_s: np.ndarray, tau: np.ndarray, measured: dict) -> dict[str, np.ndarray]:
+    """The assistance's normative table (:mod:`hexo_drake.control.gait_assistance`): joint → the human's moment
+    (``tau``: rows at ``time_s``, columns :data:`HUMAN_JOINTS`) over each stride of either leg within ``time_s``
+    (heel strike to the next of the same foot; ``measured``: foot → the GRF file's stance phases) on
+    :data:`CYCLE_POINTS` points, averaged over the strides."""
+    cycles = {j: [] for j in ASSISTED_JOINTS}
+    for s, foot in SIDES.items():
+        strikes = [p.heel_strike_s for p in measured[foot] if time_s[0] <= p.heel_strike_s <= time_s[-1]]
+        for a, b in zip(strikes, strikes[1:]):
+            for j in ASSISTED_JOINTS:
+                cycles[j].append(gait_cycle(time_s, tau[:, HUMAN_JOINTS.index(f"{j}_{s}")], a, b, CYCLE_POINTS)[:, 0])
+    return {j: np.mean(c, axis=0) for j, c in cycles.items()}
+
+
+def measured_stance_phases(trial: ReferenceTrial) -> dict:
+    """foot → the stance phases of the trial's GRF file (:func:`~hexo_drake.gait_events.trial_stance_phases`)."""
+    return trial_stance_phases(trial.grf_time_s, {s: f.force_N[:, 1] for s, f in trial.feet.items()},
+                               f"{trial.path}: grf.feet.*.force_y_N")
+
+
+def assistance_profile(scenario: WalkingScenario, trial: ReferenceTrial, human: WholeBody,
+                       reference: WalkingReference) -> AssistanceProfile:
+    """``scenario.assistance``'s fractions of the trial's normative moments (:func:`normative_moments` of the
+    inverse dynamics of ``reference`` on ``human``, both without the device), checked against the actuators' torque
+    limit."""
+    measured = measured_stance_phases(trial)
+    tau = reference_inverse_dynamics(human, reference)[:, 3:]
+    profile = AssistanceProfile(scenario.assistance, normative_moments(reference.time_s, tau, measured))
+    profile.check_limit(WholeBodyConfig().actuators.torque_limit_Nm)
+    return profile
+
+
 def simulate_walking(scenario: WalkingScenario, trial: ReferenceTrial, condition: str,
-                     reference: WalkingReference | None = None) -> WalkingRun:
+                     reference: WalkingReference | None = None,
+                     profile: AssistanceProfile | None = None) -> WalkingRun:
     """Build, initialise on the reference's first step (device joints and base at the human's) and run one
     condition over the trial, recording every plant step. ``reference``: the human's reference of this trial and
-    scenario (:func:`~hexo_drake.control.walking.walking_reference` without the device), computed when not given."""
+    scenario (:func:`~hexo_drake.control.walking.walking_reference` without the device), computed when not given;
+    ``profile``: the gait-phase assistance's (:func:`assistance_profile`), computed when not given."""
+    if reference is None:
+        reference = walking_reference(trial, whole_body(scenario, trial, "no_device"), scenario.cutoff_hz)
+    if condition == "phase_assist" and profile is None:
+        profile = assistance_profile(scenario, trial, whole_body(scenario, trial, "no_device"), reference)
     wb = whole_body(scenario, trial, condition)
-    ref = walking_reference(trial, wb, scenario.cutoff_hz) if reference is None else on_foot_plates(reference, wb)
+    ref = on_foot_plates(reference, wb)
     tau = reference_inverse_dynamics(wb, ref)
     builder = DiagramBuilder()
     d = builder.AddSystem(wb.diagram)
@@ -184,7 +233,7 @@ def simulate_walking(scenario: WalkingScenario, trial: ReferenceTrial, condition
     if condition == "phase_assist":
         plant = wb.plant
         assistance = builder.AddNamedSystem("gait_phase_assistance", GaitPhaseAssistance(
-            scenario.assistance, {s: int(b[0]) for s, b in ((s, foot_bodies(wb, s)) for s in SIDES)},
+            scenario.assistance, profile, {s: int(b[0]) for s, b in ((s, foot_bodies(wb, s)) for s in SIDES)},
             int(plant.GetBodyByName("platform", wb.platform).index()), plant.time_step()))
         builder.Connect(d.GetOutputPort("contact_results"), assistance.GetInputPort("contact_results"))
         builder.Connect(assistance.GetOutputPort("command"), d.GetInputPort("exo_command"))
@@ -243,7 +292,8 @@ def simulate_walking(scenario: WalkingScenario, trial: ReferenceTrial, condition
                       np.array(rows["moment"]) + tracker.joint_feedforward,
                       np.array(rows["cuff"]) if rows["cuff"] else None,
                       np.array(rows["device"]) if rows["device"] else None,
-                      np.array(rows["assistance"]) if rows["assistance"] else None, wall, cpu)
+                      np.array(rows["assistance"]) if rows["assistance"] else None, wall, cpu,
+                      profile if condition == "phase_assist" else None)
 
 
 def _contacts(plant, context, ground, bodies) -> list:
@@ -402,6 +452,15 @@ def gait_cycle(time_s: np.ndarray, values: np.ndarray, start_s: float, end_s: fl
     return np.column_stack([np.interp(at, time_s, c) for c in values.reshape(len(time_s), -1).T])
 
 
+def id_biological_moment(run: WalkingRun) -> np.ndarray:
+    """The human's joint moments (columns :data:`HUMAN_JOINTS`) as a gait lab computes them with a powered
+    device: the inverse dynamics of the motion (the reference's, human and device: ``tau_reference``) minus the
+    device's measured torque (as Lewis & Ferris 2011, J Biomech 44:789-793). Unlike the simulated human's torque
+    it holds none of the tracking feedback, which differs from run to run with the contacts' timing."""
+    tau = run.tau_reference[:, 3:]
+    return tau if run.device_torque_Nm is None else tau - run.device_torque_Nm
+
+
 def condition_metrics(run: WalkingRun, trial: ReferenceTrial, measured: dict, cycle: tuple[float, float],
                       trial_q: np.ndarray) -> dict:
     """``trial_q``: the trial's frames on the plant's coordinates (:func:`plant_coordinates`, the run's belt
@@ -446,6 +505,8 @@ def condition_metrics(run: WalkingRun, trial: ReferenceTrial, measured: dict, cy
         "joint_moment_rms_Nm": {n: float(v) for n, v in zip(HUMAN_JOINTS, np.sqrt(np.mean(run.joint_moment_Nm**2, 0)))},
         "gait_cycle_joint_moment_rms_Nm": {n: float(v) for n, v in zip(
             HUMAN_JOINTS, np.sqrt(np.mean(gait_cycle(run.time_s, run.joint_moment_Nm, *cycle)**2, 0)))},
+        "gait_cycle_id_biological_moment_rms_Nm": {n: float(v) for n, v in zip(
+            HUMAN_JOINTS, np.sqrt(np.mean(gait_cycle(run.time_s, id_biological_moment(run), *cycle)**2, 0)))},
         "device_torque_rms_Nm": None if run.device_torque_Nm is None else {
             n: float(v) for n, v in zip(EXO_JOINTS, np.sqrt(np.mean(run.device_torque_Nm**2, axis=0)))},
         "peak_cuff_force_N": None if run.cuff_force_N is None else float(
@@ -475,11 +536,8 @@ def targets(metrics: dict) -> dict:
 
 def run_walking_study(scenario: WalkingScenario = WalkingScenario(), progress=None):
     """Every condition of ``scenario``: (time series table, metrics, runs)."""
-    if "phase_assist" in scenario.conditions:
-        scenario.assistance.check_limit(WholeBodyConfig().actuators.torque_limit_Nm)
     trial = load_reference_trial(scenario.trial)
-    measured = trial_stance_phases(trial.grf_time_s, {s: f.force_N[:, 1] for s, f in trial.feet.items()},
-                                   f"{trial.path}: grf.feet.*.force_y_N")
+    measured = measured_stance_phases(trial)
     strikes = [p.heel_strike_s for p in measured["right"] if np.isfinite(p.heel_strike_s)]
     if len(strikes) < 2:
         raise HexoInputError(f"{trial.path}: grf.feet.right.force_y_N has {len(strikes)} heel strike(s); a gait cycle "
@@ -490,19 +548,33 @@ def run_walking_study(scenario: WalkingScenario = WalkingScenario(), progress=No
     human = whole_body(scenario, trial, "no_device")
     reference = walking_reference(trial, human, scenario.cutoff_hz)
     trial_q = plant_coordinates(trial, trial.q, trial.time_s, human, reference.belt_speed_m_per_s)
+    profile = None
+    if "phase_assist" in scenario.conditions:
+        profile = assistance_profile(scenario, trial, human, reference)
+        metrics["assistance_profile"] = {
+            "fraction": profile.fractions,
+            "normative_moment_peak_Nm": {j: float(np.abs(t).max()) for j, t in profile.normative.items()},
+            "peak_Nm": {j: float(np.abs(t).max()) for j, t in profile.table.items()},
+            "torque_Nm_0_to_99_pct": {j: t.tolist() for j, t in profile.table.items()}}
     for condition in scenario.conditions:
         if progress:
             progress(f"walking: {condition}")
-        run = simulate_walking(scenario, trial, condition, reference)
+        run = simulate_walking(scenario, trial, condition, reference, profile)
         runs[condition] = run
         metrics["conditions"][condition] = condition_metrics(run, trial, measured, cycle, trial_q)
         frames.append(_table(run))
-    for key, (before, after) in {"unpowered_device_moment_change_pct": ("no_device", "transparent"),
-                                 "phase_assist_moment_change_pct": ("transparent", "phase_assist"),
-                                 "phase_assist_vs_no_device_moment_change_pct": ("no_device", "phase_assist")}.items():
-        if {before, after} <= set(runs):
-            base, new = (metrics["conditions"][c]["gait_cycle_joint_moment_rms_Nm"] for c in (before, after))
-            metrics[key] = {j: 100 * (new[j] - base[j]) / base[j] for j in base}
+    for measure, prefix in (("gait_cycle_joint_moment_rms_Nm", ""),
+                            ("gait_cycle_id_biological_moment_rms_Nm", "id_biological_")):
+        for key, (before, after) in {"unpowered_device": ("no_device", "transparent"),
+                                     "phase_assist": ("transparent", "phase_assist"),
+                                     "phase_assist_vs_no_device": ("no_device", "phase_assist")}.items():
+            if {before, after} <= set(runs):
+                base, new = (metrics["conditions"][c][measure] for c in (before, after))
+                metrics[f"{key}_{prefix}moment_change_pct"] = {j: 100 * (new[j] - base[j]) / base[j] for j in base}
+        if "phase_assist" in runs and "transparent" in runs:
+            metrics[f"phase_assist_lowers_assisted_{prefix}moments"] = all(
+                metrics[f"phase_assist_{prefix}moment_change_pct"][f"{j}_{s}"] < 0 for j in ASSISTED_JOINTS
+                for s in SIDES)
     metrics["targets"] = targets(metrics)
     return pd.concat(frames, ignore_index=True), metrics, runs
 
@@ -597,6 +669,17 @@ def summary_lines(metrics: dict) -> list[str]:
                      + ("not evaluated" if m["impacts_max_difference"] is None
                         else f"≤ {m['impacts_max_difference'] * 100:.1f} %") + ", "
                      f"{m['realtime_factor']:.1f}× realtime ({m['realtime_factor_cpu']:.1f}× on the CPU time)")
+    for key, what in (("unpowered_device", "wearing the device unpowered vs without"),
+                      ("phase_assist", "gait-phase assistance vs unpowered")):
+        for prefix, measure in (("", "simulated"), ("id_biological_", "by ID − device torque")):
+            if f"{key}_{prefix}moment_change_pct" in metrics:
+                lines.append(f"human joint moment RMS over the gait cycle ({measure}), {what}: " + ", ".join(
+                    f"{j} {c:+.1f} %" for j, c in metrics[f"{key}_{prefix}moment_change_pct"].items()))
+    if "assistance_profile" in metrics:
+        a = metrics["assistance_profile"]
+        lines.append("gait-phase assistance: " + ", ".join(
+            f"{j} {100 * a['fraction'][j]:.0f} % of the trial's moment (peak {a['peak_Nm'][j]:.1f} N·m)"
+            for j in a["fraction"]))
     return lines
 
 
