@@ -1,26 +1,62 @@
-"""Feet-in-place balance (hexo_drake.studies.balance): the closed loop's speed, the UKF's cost, the whole study.
+"""Feet-in-place balance (hexo_drake.studies.balance): the closed loop's speed against MuJoCo, the UKF's cost,
+the whole study.
 
-- One 3 s closed-loop trial (100 % strength, assisted: postural control, sensors, UKF, LQR; the default 12 cm
-  backward translation), simulation only, against the plant alone (the whole body standing on the builder's
-  posture PD, fixed inputs) in the same process. Target >= 5x realtime on one core. The same trial run by the
-  study (its 100 Hz fall monitor and outcome logging included) is reported too.
-- The UKF's cost per update (predict + update, 21 sigma points through the reduced chain), against one step
-  of the plant alone.
-- The default ``run_balance_study`` (12 bisections of 6 trials, 6 recorded trials, 2 workers). Target < 10 min.
+Side by side in one process, interleaved (each figure the best of ``REPEATS`` rounds, so that the load other
+users put on the machine hits every one alike), 3 s of simulated time each:
+
+- MuJoCo's plant alone, the baseline: ``walker_exo.xml`` of ``../shared/benchmarks/mujoco`` (the comparable
+  18-dof sagittal human + exoskeleton: 7 soft welds as cuffs, 8 contact spheres, 12 position servos) at its
+  1 ms step, ``mj_step`` in its C loop (``bench_walker.py``'s ``c_loop``, loaded from that folder at run time;
+  skipped with a message if ``mujoco`` — the ``bench`` extra — or the folder is missing);
+- hexo's plant alone: the whole body standing on the builder's posture PD, fixed inputs;
+- hexo's closed loop: one assisted trial at 100 % strength (postural control, sensors, UKF, LQR; the default
+  12 cm backward translation), simulation only;
+- the full closed loop as the envelope runs it: the same trial through ``simulate_trial`` (its 100 Hz fall
+  monitor and outcome logging included, ``record=False``).
+
+Targets (issue 13): the full closed loop >= 0.5 of MuJoCo's plant alone, hexo's plant alone >= 0.7 of it;
+one UKF update (predict + update, 21 sigma points through the reduced chain) <= 0.2 ms. Then the default
+``run_balance_study`` (wall time).
 """
 
+import importlib.util
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from hexo_drake.control.postural import chain_coordinates
 from hexo_drake.models.subject import load_subject
-from hexo_drake.models.whole_body import build_whole_body
+from hexo_drake.models.whole_body import WholeBodyConfig, build_whole_body
 from hexo_drake.studies.balance import (BalanceScenario, build_balance_diagram, initial_context, run_balance_study,
                                         simulate_trial)
 
 DURATION_S = 3.0
+REPEATS = 3
+MUJOCO_DIR = Path(__file__).resolve().parents[2] / "shared" / "benchmarks" / "mujoco"
+
+
+def _mujoco_plant_alone():
+    """A timing function for MuJoCo's walker plant alone (3 s at its step), or None with the reason printed."""
+    if importlib.util.find_spec("mujoco") is None:  # the bench extra
+        print("balance: MuJoCo baseline skipped: mujoco is not installed (pip install -e '.[bench]')")
+        return None
+    script = MUJOCO_DIR / "bench_walker.py"
+    if not script.is_file():
+        print(f"balance: MuJoCo baseline skipped: {script} not found")
+        return None
+    spec = importlib.util.spec_from_file_location("bench_walker", script)
+    walker = importlib.util.module_from_spec(spec)
+    argv, sys.argv = sys.argv, [str(script)]  # it reads an optional repeat count from the command line
+    try:
+        spec.loader.exec_module(walker)
+    finally:
+        sys.argv = argv
+    model = walker.load()
+    steps = int(round(DURATION_S / model.opt.timestep))
+    return lambda: walker.c_loop(model, steps)[0]
 
 
 def _plant_alone() -> float:
@@ -41,45 +77,92 @@ def _closed_loop(scenario: BalanceScenario) -> float:
     return time.perf_counter() - start
 
 
-def _ukf_update_s(scenario: BalanceScenario, repeats: int = 300) -> float:
+def _monitored(scenario: BalanceScenario) -> float:
+    start = time.perf_counter()
+    simulate_trial(scenario, 1.0, True, scenario.translation, record=False)
+    return time.perf_counter() - start
+
+
+def _ukf_update_s(scenario: BalanceScenario, blocks: int = 10, repeats: int = 200) -> float:
+    """One update's cost (s): the best block mean (blocks of ``repeats`` updates; a loaded machine's pauses hit
+    some blocks), at the filter's fixed point of quiet standing."""
     trial = build_balance_diagram(scenario, 1.0, True, None)
     context = initial_context(trial)
     ukf = trial.ukf
     x = ukf.GetMyContextFromRoot(context).get_discrete_state_vector().value()
     mean, covariance = x[:10], x[10:].reshape(10, 10)
     s_ref = chain_coordinates()["r"] @ trial.q_ref[:9]
-    measurement = np.r_[np.tile(s_ref[[2, 1, 0]], 2), 0.01, 0.0, 9.81]
-    start = time.perf_counter()
-    for _ in range(repeats):
-        mean, covariance = ukf.step(mean, covariance, measurement, np.zeros(6))
-    return (time.perf_counter() - start) / repeats
+    # what the sensors read of the still reference posture (the filter's fixed point: quiet standing)
+    rate, specific = trial.chain.imu(s_ref, np.zeros(3), np.zeros(3))
+    measurement = np.r_[np.tile(s_ref[[2, 1, 0]], 2), rate, specific]
+    ukf.step(mean, covariance, measurement, np.zeros(6))  # compiled (or loaded from numba's cache) outside the timing
+    best = np.inf
+    for _ in range(blocks):
+        start = time.perf_counter()
+        for _ in range(repeats):
+            mean, covariance = ukf.step(mean, covariance, measurement, np.zeros(6))
+        best = min(best, (time.perf_counter() - start) / repeats)
+    return best
+
+
+def speed() -> dict:
+    """The interleaved figures (module doc): wall seconds per 3 s of each, and the UKF update (s)."""
+    scenario = BalanceScenario(duration_s=DURATION_S)
+    timers = {"mujoco": _mujoco_plant_alone(), "plant": _plant_alone, "loop": lambda: _closed_loop(scenario),
+              "monitored": lambda: _monitored(scenario)}
+    timers = {name: f for name, f in timers.items() if f is not None}
+    _monitored(scenario)  # warm-up: numba kernels, imports
+    best = {name: np.inf for name in timers}
+    for _ in range(REPEATS):
+        for name, f in timers.items():
+            best[name] = min(best[name], f())
+    best["ukf"] = _ukf_update_s(scenario)
+    return best
+
+
+def _load_average() -> str:
+    try:
+        return " ".join(Path("/proc/loadavg").read_text().split()[:3])
+    except OSError:
+        return "unknown"
 
 
 def run() -> list[dict]:
-    scenario = BalanceScenario(duration_s=DURATION_S)
-    plant_s = min(_plant_alone() for _ in range(3))
-    loop_s = min(_closed_loop(scenario) for _ in range(3))
-    start = time.perf_counter()
-    simulate_trial(scenario, 1.0, True, scenario.translation)
-    monitored_s = time.perf_counter() - start
-    ukf_s = _ukf_update_s(scenario)
-    plant_step_s = plant_s / (DURATION_S / 0.005)
+    load_before = _load_average()
+    s = speed()
+    load_after = _load_average()
+    plant_step_s = s["plant"] / (DURATION_S / WholeBodyConfig().time_step_s)
+    mujoco = s.get("mujoco")
+    rate = {name: DURATION_S / s[name] for name in ("plant", "loop", "monitored")}
+    versus = {name: (mujoco / s[name] if mujoco else None) for name in ("plant", "loop", "monitored")}
+    line = (f"balance (load average {load_before} → {load_after}): plant alone {rate['plant']:.1f}x realtime, "
+            f"closed loop {rate['loop']:.1f}x, with the study's monitor {rate['monitored']:.1f}x; "
+            f"UKF update {1e6 * s['ukf']:.0f} µs (plant step {1e6 * plant_step_s:.0f} µs)")
+    if mujoco:
+        line += (f"; MuJoCo plant alone {DURATION_S / mujoco:.1f}x → ratios plant {versus['plant']:.2f} "
+                 f"(target >= 0.7), closed loop {versus['loop']:.2f}, full closed loop {versus['monitored']:.2f} "
+                 f"(target >= 0.5)")
+    print(line)
+    baseline = DURATION_S / mujoco if mujoco else None
+    rows = [
+        {"benchmark": "balance plant alone vs MuJoCo plant alone (1 ms step)", "value": rate["plant"],
+         "unit": "x realtime", "baseline": baseline, "ratio": versus["plant"], "target": ">= 0.7 of MuJoCo"},
+        {"benchmark": "balance closed loop (controllers + sensors + UKF) vs MuJoCo", "value": rate["loop"],
+         "unit": "x realtime", "baseline": baseline, "ratio": versus["loop"], "target": ""},
+        {"benchmark": "balance full closed loop (+ the study's 100 Hz monitor) vs MuJoCo",
+         "value": rate["monitored"], "unit": "x realtime", "baseline": baseline, "ratio": versus["monitored"],
+         "target": ">= 0.5 of MuJoCo"},
+        {"benchmark": "balance UKF cost per update vs a plant step", "value": 1e6 * s["ukf"], "unit": "µs",
+         "baseline": 1e6 * plant_step_s, "ratio": s["ukf"] / plant_step_s, "target": "<= 200 µs"},
+    ]
+    if "--speed-only" in sys.argv:
+        return rows
     start = time.perf_counter()
     _, metrics = run_balance_study(BalanceScenario(), progress=lambda message: None)
     study_s = time.perf_counter() - start
-    print(f"balance: closed loop {DURATION_S / loop_s:.1f}x realtime (plant alone {DURATION_S / plant_s:.1f}x; "
-          f"with the study's monitor {DURATION_S / monitored_s:.1f}x); UKF update {1e6 * ukf_s:.0f} µs "
-          f"(plant step {1e6 * plant_step_s:.0f} µs); study {study_s:.1f} s, {len(metrics['trials'])} envelope trials")
-    return [
-        {"benchmark": "balance closed-loop 3 s trial (controllers + UKF)", "value": DURATION_S / loop_s,
-         "unit": "x realtime", "baseline": DURATION_S / plant_s, "ratio": plant_s / loop_s, "target": ">= 5x"},
-        {"benchmark": "balance trial with the study's 100 Hz monitor", "value": DURATION_S / monitored_s,
-         "unit": "x realtime", "baseline": DURATION_S / plant_s, "ratio": plant_s / monitored_s, "target": ""},
-        {"benchmark": "balance UKF cost per update", "value": 1e6 * ukf_s, "unit": "µs",
-         "baseline": 1e6 * plant_step_s, "ratio": ukf_s / plant_step_s, "target": "< 1 plant step at 100 Hz"},
-        {"benchmark": "balance default run_balance_study (2 workers)", "value": study_s, "unit": "s",
-         "baseline": None, "ratio": None, "target": "< 600 s"},
-    ]
+    print(f"balance: default study {study_s:.1f} s, {len(metrics['trials'])} envelope trials")
+    return rows + [{"benchmark": "balance default run_balance_study (2 workers)", "value": study_s, "unit": "s",
+                    "baseline": None, "ratio": None, "target": "< 60 s"}]
 
 
 if __name__ == "__main__":

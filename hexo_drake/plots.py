@@ -4,7 +4,10 @@ inline in a notebook).
 Each method of the EMG-driven knee study has one colour and line style in every figure
 (:data:`METHOD_STYLE`), and legends sit outside the data."""
 
+import math
+
 import matplotlib.pyplot as plt
+import numpy as np
 import pandas as pd
 
 METHOD_STYLE = {
@@ -157,29 +160,77 @@ def uci_figure(table: pd.DataFrame, metrics: dict, example: str | None = None):
     return fig
 
 
+BALANCE_STYLE = {
+    "com_assisted": dict(color="tab:blue", lw=1.6, ls="-", label="COM, with assistance"),
+    "cop_assisted": dict(color="tab:orange", lw=0.9, ls="-", label="COP, with assistance"),
+    "com_unassisted": dict(color="tab:red", lw=1.4, ls="--", label="COM, without assistance"),
+    "cop_unassisted": dict(color="tab:gray", lw=0.9, ls=":", label="COP, without assistance"),
+}
+"""Colour, line style and label of each curve of the balance figures (one per quantity and case)."""
+
+
+def _perturbation_text(trial: pd.DataFrame) -> str:
+    kind = trial.kind.iloc[0]
+    column = next(c for c in trial.columns if c.startswith("size_"))
+    size = float(trial[column].iloc[0])
+    what, direction = kind.split("_")
+    text = {"translation": f"{100 * size:g} cm {direction} platform translation",
+            "push": f"{size:g} N·s {direction} pelvis push",
+            "lean": f"{math.degrees(size):.3g}° {direction} lean released"}[what]
+    return f"{text} at t = {trial.perturbation_onset_s.iloc[0]:g} s"
+
+
 def balance_com_cop_figure(frame: pd.DataFrame, trials: list[str], references: list[str] | None = None):
-    """Anteroposterior COM and COP trajectories inside the support polygon, relative to the support surface
-    (seed human_exoskeleton_multibody_balance Fig. 1 C-D), one panel per trial of ``frame.trial`` (the
-    balance study's time series); ``references`` (same length, optional) are drawn thin and dashed in the same
-    panels, e.g. the unassisted trials."""
+    """Anteroposterior COM and COP inside the support polygon, relative to the support surface (seed
+    human_exoskeleton_multibody_balance Fig. 1 C-D): one lettered panel per trial of ``frame.trial`` (the balance
+    study's recorded time series), with the same panel's ``references`` (same length, optional; e.g. the
+    unassisted trials) drawn in their own styles (:data:`BALANCE_STYLE`). The perturbation's onset is marked and
+    its span shaded, its size and kind named; a fall is marked where the study stopped the trial and its curve
+    drawn whole (the axes hold every sample); one legend beside the panels."""
     references = references or [None] * len(trials)
-    fig, axes = plt.subplots(1, len(trials), figsize=(5.5 * len(trials), 4), sharey=True, squeeze=False)
-    for ax, name, reference in zip(axes[0], trials, references):
+    fig, axes = plt.subplots(1, len(trials), figsize=(4.2 * len(trials) + 1.8, 4.0), sharey=True, squeeze=False)
+    values = []
+    for letter, ax, name, reference in zip("ABCDEFGH", axes[0], trials, references):
         trial = frame[frame.trial == name]
+        onset, end = float(trial.perturbation_onset_s.iloc[0]), float(trial.perturbation_end_s.iloc[0])
+        ax.axvspan(onset, max(end, onset + 0.02), color="0.85", lw=0, label="perturbation")
+        ax.axvline(onset, color="k", lw=0.6, ls="-.", label="perturbation onset")
         t, surface = trial.time_s, trial.platform_x_m
-        ax.fill_between(t, 100 * (trial.heel_x_m - surface), 100 * (trial.toe_x_m - surface), color="0.9",
-                        label="support polygon")
-        ax.plot(t, 100 * (trial.cop_x_m - surface), color="tab:orange", lw=0.8, label="COP")
-        ax.plot(t, 100 * (trial.com_x_m - surface), color="tab:blue", lw=1.5, label="COM")
+        ax.fill_between(t, 100 * (trial.heel_x_m - surface), 100 * (trial.toe_x_m - surface), color="0.94",
+                        lw=0, label="support polygon (heel to toe)", zorder=0)
+        parts = [(trial, "assisted" if trial.assisted.iloc[0] else "unassisted")]
         if reference is not None and (frame.trial == reference).any():
             other = frame[frame.trial == reference]
-            ax.plot(other.time_s, 100 * (other.com_x_m - other.platform_x_m), "--", color="tab:blue", lw=0.8,
-                    label="COM, no assistance" + ("" if other.recovered.iloc[0] else " (fell)"))
-        strength, assisted = trial.strength_factor.iloc[0], trial.assisted.iloc[0]
-        ax.set_title(f"{100 * strength:.0f} % strength, {'with' if assisted else 'without'} assistance"
-                     + ("" if trial.recovered.iloc[0] else " (fell)"), fontsize=10)
+            parts.append((other, "assisted" if other.assisted.iloc[0] else "unassisted"))
+        for part, case in parts:
+            cop = 100 * (part.cop_x_m - part.platform_x_m)
+            com = 100 * (part.com_x_m - part.platform_x_m)
+            ax.plot(part.time_s, cop, **BALANCE_STYLE[f"cop_{case}"])
+            ax.plot(part.time_s, com, **BALANCE_STYLE[f"com_{case}"])
+            values += [cop.to_numpy(), com.to_numpy(), 100 * (part.heel_x_m - part.platform_x_m).to_numpy(),
+                       100 * (part.toe_x_m - part.platform_x_m).to_numpy()]
+            if not part.recovered.iloc[0]:
+                ax.plot(part.time_s.iloc[-1], com.iloc[-1], "x", color=BALANCE_STYLE[f"com_{case}"]["color"], ms=8,
+                        mew=2, label="fall (trial stopped)")
+                ax.annotate(f"fell, {part.time_s.iloc[-1]:.2f} s", (part.time_s.iloc[-1], com.iloc[-1]),
+                            textcoords="offset points", xytext=(6, -4), fontsize=8,
+                            color=BALANCE_STYLE[f"com_{case}"]["color"])
+        strength = trial.strength_factor.iloc[0]
+        ax.set_title(f"{100 * strength:.0f} % strength", fontsize=10)
+        ax.text(-0.02, 1.02, letter, transform=ax.transAxes, fontsize=13, fontweight="bold", ha="right", va="bottom")
         ax.set_xlabel("time (s)")
-        ax.legend(fontsize=7, loc="lower right")
-    axes[0][0].set_ylabel("anteroposterior position on the support surface (cm)")
+        ax.ticklabel_format(useOffset=False, axis="both")
+    every = np.concatenate(values)
+    every = every[np.isfinite(every)]
+    low, high = every.min(), every.max()
+    axes[0][0].set_ylim(low - 0.05 * (high - low), high + 0.05 * (high - low))
+    axes[0][0].set_ylabel("anteroposterior position on the\nsupport surface (cm, forward +)")
+    fig.suptitle(_perturbation_text(frame[frame.trial == trials[0]]), fontsize=10)
+    handles = {}
+    for ax in axes[0]:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(label, handle)
     fig.tight_layout()
+    fig.legend(handles.values(), handles.keys(), fontsize=8, loc="center left", bbox_to_anchor=(1.0, 0.5),
+               frameon=False)
     return fig

@@ -15,7 +15,7 @@ from hexo_drake.studies.balance import (BalanceScenario, EnvelopeSettings, recov
 
 SHORT = BalanceScenario(duration_s=2.5, workers=1,
                         envelope=EnvelopeSettings(kinds=["translation_backward"], max_translation_m=0.32, scan_points=2,
-                                                  steps=2))
+                                                  resolution_m=0.04))
 
 
 def test_full_strength_recovers_a_small_translation():
@@ -77,7 +77,7 @@ def test_the_scan_reports_a_non_monotonic_cell_and_does_not_bisect_it(monkeypatc
 
     monkeypatch.setattr(balance, "simulate_trial", fake)
     scenario = dataclasses.replace(SHORT, envelope=EnvelopeSettings(kinds=["translation_backward"],
-                                                                   max_translation_m=0.32, scan_points=4, steps=3))
+                                                                   max_translation_m=0.32, scan_points=4))
     limit = recovery_limit(scenario, "translation_backward", 1.0, False)
     assert not limit["monotonic"] and len(limit["trials"]) == 4  # the scan only
     assert limit["recovered"] == pytest.approx(0.08) and limit["recovered_above"] == [pytest.approx(0.24)]
@@ -87,7 +87,7 @@ def test_the_scan_reports_a_non_monotonic_cell_and_does_not_bisect_it(monkeypatc
 def test_study_writes_its_results(tmp_path):
     scenario = dataclasses.replace(SHORT, strength_factors=[0.4], figure_strengths=[0.4],
                                    envelope=EnvelopeSettings(kinds=["translation_backward"], max_translation_m=0.32,
-                                                             steps=2))
+                                                             scan_points=2, resolution_m=0.08))
     table, metrics = run_balance_study(scenario, progress=lambda message: None)
     write_reproduction(tmp_path, scenario, table, metrics)
     for name in ("scenario.yaml", "timeseries.parquet", "metrics.json", "fig1_com_cop.png"):

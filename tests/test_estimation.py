@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
+from hexo_drake.control import estimation
 from hexo_drake.control.estimation import STATE_SIZE, UkfParameters, UnscentedKalmanFilter, noise_covariances
 from hexo_drake.control.postural import chain_coordinates
 from hexo_drake.errors import HexoInputError
@@ -60,6 +61,55 @@ def test_chain_is_the_whole_body_with_rigid_cuffs_and_fixed_feet(wb):
     ankle = plant.EvalBodyPoseInWorld(context, plant.GetBodyByName("foot_r", wb.human)).translation()
     com = plant.CalcCenterOfMassPositionInWorld(context, [wb.human, wb.exo]) - ankle
     np.testing.assert_allclose(chain.com(s), com[[0, 2]], atol=1e-9)
+
+
+def test_compiled_process_and_measurement_are_the_numpy_chain(wb):
+    """The UKF's compiled models (estimation's kernels) against the reduced chain's numpy equations
+    (hexo_drake.models.reduced, the reference) on random states far from upright: the process model is two
+    semi-implicit Euler substeps of ``chain.acceleration``, the measurement the encoders, ``chain.imu`` and
+    the gyro bias; round-off only (1e-9 relative)."""
+    chain = sagittal_chain(wb)
+    ukf = _ukf(chain)
+    rng = np.random.default_rng(1)
+    E = estimation.legs_to_chain()
+    for _ in range(20):
+        x = np.r_[rng.uniform(-0.6, 0.6, 3), rng.uniform(-3, 3, 3), rng.uniform(-150, 150, 3), rng.normal(0, 0.01)]
+        tau_exo = E @ rng.uniform(-35, 35, 6)
+        s, sdot = x[:3], x[3:6]
+        for _ in range(2):
+            sdot = sdot + 0.005 * chain.acceleration(s, sdot, tau_exo + x[6:9])
+            s = s + 0.005 * sdot
+        propagated, measured = np.empty(STATE_SIZE), np.empty(9)
+        estimation._propagate(x, propagated, tau_exo, 0.01, *ukf._constants[:6])
+        np.testing.assert_allclose(propagated, np.r_[s, sdot, x[6:]], rtol=1e-9, atol=1e-12)
+        sddot = chain.acceleration(x[:3], x[3:6], tau_exo + x[6:9])
+        rate, specific = chain.imu(x[:3], x[3:6], sddot)
+        leg = x[[2, 1, 0]]
+        estimation._observe(x, measured, tau_exo, *ukf._constants)
+        np.testing.assert_allclose(measured, np.r_[leg, leg, rate + x[9], specific], rtol=1e-9, atol=1e-12)
+
+
+def test_sigma_points_span_the_covariance_and_survive_round_off(wb):
+    """The 2n + 1 sigma points reproduce mean and covariance exactly (α = 1, κ = 0 weights); a covariance made
+    slightly indefinite by round-off (a falling trial) still gives finite points, their covariance the
+    matrix clipped to positive semi-definite."""
+    ukf = _ukf(sagittal_chain(wb))
+    rng = np.random.default_rng(2)
+    A = rng.normal(size=(STATE_SIZE, STATE_SIZE))
+    P = A @ A.T + 0.1 * np.eye(STATE_SIZE)
+    mean = rng.normal(size=STATE_SIZE)
+    X = estimation._sigma_points(mean, P)
+    d = X - ukf._weights_mean @ X
+    np.testing.assert_allclose(ukf._weights_mean @ X, mean, atol=1e-12)
+    np.testing.assert_allclose((ukf._weights_cov[:, None] * d).T @ d, P, rtol=1e-10, atol=1e-10)
+    w, V = np.linalg.eigh(P)
+    w[0] = -1e-9
+    indefinite = (V * w) @ V.T
+    X = estimation._sigma_points(mean, indefinite)
+    d = X - ukf._weights_mean @ X
+    assert np.all(np.isfinite(X))
+    np.testing.assert_allclose((ukf._weights_cov[:, None] * d).T @ d, (V * np.maximum(w, 1e-12)) @ V.T,
+                               rtol=1e-8, atol=1e-8)
 
 
 def _ukf(chain, **covariances):

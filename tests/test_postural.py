@@ -6,13 +6,15 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from scipy.linalg import expm
 
-from hexo_drake.control.postural import (HUMAN_STATE_SIZE, PosturalGains, chain_coordinates, chain_gain, feedback_law,
-                                         initialise, isometric_capacity, postural_controller)
+from hexo_drake.control.postural import (HUMAN_STATE_SIZE, FootEdgeLimit, MtgAllocation, PosturalGains,
+                                         chain_coordinates, chain_gain, feedback_law, generator_capacity, initialise,
+                                         isometric_capacity, postural_controller)
 from hexo_drake.errors import HexoInputError
 from hexo_drake.models.reduced import sagittal_chain
+from hexo_drake.models.seated_knee import STANDARD_GRAVITY
 from hexo_drake.models.subject import load_subject
 from hexo_drake.models.whole_body import WholeBodyConfig, build_whole_body
-from hexo_drake.mtg import JOINTS, MtgParameters, joint_torques, mtg_coefficients
+from hexo_drake.mtg import JOINTS, MtgParameters, anderson2007_table, joint_torques, mtg_coefficients
 
 SUBJECT = load_subject("borgonovi2021")
 
@@ -26,16 +28,30 @@ def setup():
     return wb, chain, wb.plant.GetPositions(context, wb.human)
 
 
-def _activation(controller, human_state):
+SOLE_DEPTH_M = 0.09  # the ankle above the sole's contact plane (≈ the subject's: 8 cm, and the 1 cm plate)
+
+
+def _standing_reaction(chain):
+    """The ground's reaction in quiet stance: the body's weight, no shear."""
+    return np.array([0.0, chain.total_mass_kg * STANDARD_GRAVITY, 0.0])
+
+
+def _controller(chain, coefficients, q_ref, gains=PosturalGains()):
+    return postural_controller(chain, coefficients, q_ref, SOLE_DEPTH_M, gains)
+
+
+def _activation(controller, human_state, chain):
     context = controller.CreateDefaultContext()
     controller.GetInputPort("human_state").FixValue(context, human_state)
+    controller.GetInputPort("ground_reaction").FixValue(context, _standing_reaction(chain))
+    controller.GetInputPort("device_torque").FixValue(context, np.zeros(6))
     initialise(controller, context, human_state)
     return controller.GetOutputPort("activation").Eval(context)
 
 
 def test_ports(setup):
     _, chain, q_ref = setup
-    controller = postural_controller(chain, mtg_coefficients(SUBJECT), q_ref)
+    controller = _controller(chain, mtg_coefficients(SUBJECT), q_ref)
     assert controller.GetInputPort("human_state").size() == HUMAN_STATE_SIZE
     assert controller.GetOutputPort("activation").size() == 2 * len(JOINTS)
 
@@ -46,7 +62,7 @@ def test_activations_deliver_the_holding_torque_at_the_reference(setup, strength
     MTGs (Eq. 2) give each leg half the chain's gravity torque (the co-contraction cancels)."""
     _, chain, q_ref = setup
     coefficients = mtg_coefficients(SUBJECT, MtgParameters(strength_factor=strength))
-    a = _activation(postural_controller(chain, coefficients, q_ref), np.r_[q_ref, np.zeros(9)])
+    a = _activation(_controller(chain, coefficients, q_ref), np.r_[q_ref, np.zeros(9)], chain)
     assert np.all((a >= 0) & (a <= 1))
     q = q_ref[3:]
     tau = joint_torques(coefficients, a[:6], a[6:], q, np.zeros(6))
@@ -59,14 +75,14 @@ def test_weaker_user_needs_proportionally_more_activation_and_saturates(setup):
     _, chain, q_ref = setup
     strong, weak = (mtg_coefficients(SUBJECT, MtgParameters(strength_factor=f)) for f in (1.0, 0.4))
     x = np.r_[q_ref, np.zeros(9)]
-    a_strong = _activation(postural_controller(chain, strong, q_ref), x)
-    a_weak = _activation(postural_controller(chain, weak, q_ref), x)
+    a_strong = _activation(_controller(chain, strong, q_ref), x, chain)
+    a_weak = _activation(_controller(chain, weak, q_ref), x, chain)
     np.testing.assert_allclose(a_weak, a_strong / 0.4, rtol=1e-9)  # same law, capacity 40 %
     # A large forward sway: the same law asks the same torque; the weak user's plantarflexors saturate.
     leaning = x.copy()
     leaning[2] -= 0.3  # trunk pitched forward: the sway angle grows
     leaning[[5, 8]] += 0.3
-    a_weak = _activation(postural_controller(chain, weak, q_ref), leaning)
+    a_weak = _activation(_controller(chain, weak, q_ref), leaning, chain)
     ankle_extensor = 6 + JOINTS.index("ankle_r")
     assert a_weak[ankle_extensor] == pytest.approx(1.0)
     C_fx, C_ex = isometric_capacity(weak, q_ref[3:])
@@ -76,10 +92,12 @@ def test_weaker_user_needs_proportionally_more_activation_and_saturates(setup):
 def test_sway_feedback_arrives_after_the_delay(setup):
     _, chain, q_ref = setup
     gains = PosturalGains()
-    controller = postural_controller(chain, mtg_coefficients(SUBJECT), q_ref, gains)
+    controller = _controller(chain, mtg_coefficients(SUBJECT), q_ref, gains)
     context = controller.CreateDefaultContext()
     x = np.r_[q_ref, np.zeros(9)]
     controller.GetInputPort("human_state").FixValue(context, x)
+    controller.GetInputPort("ground_reaction").FixValue(context, _standing_reaction(chain))
+    controller.GetInputPort("device_torque").FixValue(context, np.zeros(6))
     initialise(controller, context, x)
     moved = x.copy()
     moved[2] -= 0.02  # the whole body pitched forward: only the (delayed) sway loop sees it
@@ -131,4 +149,81 @@ def test_bad_input(setup):
     with pytest.raises(HexoInputError, match="sway_damping_factor_s"):
         PosturalGains(sway_damping_factor_s=-0.1)
     with pytest.raises(HexoInputError, match="human positions"):
-        postural_controller(chain, mtg_coefficients(SUBJECT), q_ref[3:])
+        _controller(chain, mtg_coefficients(SUBJECT), q_ref[3:])
+
+
+def _anderson_capacity(joint: str, direction: str, theta: float, omega: float, strength: float) -> float:
+    """Anderson et al. 2007's surface from its Table 3 row (closed form, written out here): c1 m h g · strength ·
+    cos(c2 (θ − c3)) · the concentric (ω ≥ 0) or eccentric velocity factor, ω in the generator's direction."""
+    row = next(r for r in anderson2007_table()["rows"] if r["joint"] == joint and r["direction"] == direction
+               and r["sex"] == SUBJECT.sex and r["age_group"] == "18-25")
+    c1, c2, c3, c4, c5, c6 = (row[k] for k in ("c1", "c2", "c3", "c4", "c5", "c6"))
+    angle = np.cos(c2 * (theta - c3))
+    w = abs(omega)
+    ratio = (2 * c4 * c5 + w * (c5 - 3 * c4)) / (2 * c4 * c5 + w * (2 * c5 - 4 * c4))
+    velocity = max(ratio, 0.0) * (1.0 if omega >= 0 else 1 + c6 * w)
+    return c1 * SUBJECT.mass_kg * SUBJECT.height_m * STANDARD_GRAVITY * strength * angle * velocity
+
+
+@pytest.mark.parametrize("strength", [1.0, 0.7])
+def test_capacity_is_the_mtg_surface_at_the_state(strength):
+    """Ankle at 8° dorsiflexion moving at 1 rad/s into dorsiflexion (the plantarflexors lengthening: eccentric
+    for the extensor, concentric for the flexor), knee at 20° of flexion extending at 0.5 rad/s, hip at 10°."""
+    coefficients = mtg_coefficients(SUBJECT, MtgParameters(strength_factor=strength))
+    q = np.zeros(6)
+    v = np.zeros(6)
+    for side in ("r", "l"):
+        q[JOINTS.index(f"ankle_{side}")], v[JOINTS.index(f"ankle_{side}")] = np.radians(8.0), 1.0
+        q[JOINTS.index(f"knee_{side}")], v[JOINTS.index(f"knee_{side}")] = -np.radians(20.0), 0.5  # model: −flexion
+        q[JOINTS.index(f"hip_{side}")] = np.radians(10.0)
+    flexor, extensor = generator_capacity(coefficients, q, v)
+    expected = {"ankle": (np.radians(8.0), 1.0), "knee": (np.radians(20.0), -0.5), "hip": (np.radians(10.0), 0.0)}
+    for k, name in enumerate(JOINTS):
+        joint = name.split("_")[0]
+        theta, omega = expected[joint]  # anatomical (flexion / dorsiflexion positive)
+        assert flexor[k] == pytest.approx(_anderson_capacity(joint, "flexion", theta, omega, strength), rel=1e-12)
+        assert extensor[k] == pytest.approx(_anderson_capacity(joint, "extension", theta, -omega, strength), rel=1e-12)
+
+
+def test_allocation_asks_the_capacity_of_the_current_state(setup):
+    """The demand is the torque over the capacity at the state (co-contraction added): a torque equal to the
+    plantarflexors' capacity at a fast concentric plantarflexion saturates them though it is below their
+    isometric capacity."""
+    _, chain, q_ref = setup
+    coefficients = mtg_coefficients(SUBJECT, MtgParameters(strength_factor=0.7))
+    allocation = MtgAllocation(coefficients, 2.0)
+    x = np.r_[q_ref, np.zeros(9)]
+    x[9 + 3 + JOINTS.index("ankle_r")] = -2.0  # plantarflexing at 2 rad/s: the plantarflexors shortening
+    _, extensor = generator_capacity(coefficients, x[3:9], x[12:])
+    ankle = JOINTS.index("ankle_r")
+    tau = np.zeros(6)
+    tau[ankle] = -extensor[ankle]  # plantarflexion (model sign negative)
+    context = allocation.CreateDefaultContext()
+    allocation.GetInputPort("joint_torque").FixValue(context, tau)
+    allocation.GetInputPort("human_state").FixValue(context, x)
+    used = allocation.get_output_port().Eval(context)
+    assert used[6 + ankle] == pytest.approx((2.0 + extensor[ankle]) / extensor[ankle], rel=1e-12)
+    assert extensor[ankle] < isometric_capacity(coefficients, q_ref[3:])[1][ankle]
+    assert used[ankle] == pytest.approx(2.0 / generator_capacity(coefficients, x[3:9], x[12:])[0][ankle])
+
+
+def test_foot_edge_limit_keeps_the_centre_of_pressure_on_the_foot():
+    """x_c = −(τ + h F_x) / F_z within c·[x_heel, x_toe] (both legs' τ, the person's and the device's): closed
+    form, with and without shear."""
+    heel, toe, h, c = -0.05, 0.18, 0.09, 0.9
+    limit = FootEdgeLimit(heel, toe, h, c)
+    for fx, fz in ((0.0, 900.0), (-150.0, 1100.0), (80.0, 700.0)):
+        low, high = limit.limits(np.array([fx, fz, 0.0]))
+        assert -(2 * low + h * fx) / fz == pytest.approx(c * toe)
+        assert -(2 * high + h * fx) / fz == pytest.approx(c * heel)
+        context = limit.CreateDefaultContext()
+        limit.GetInputPort("ground_reaction").FixValue(context, [fx, fz, 0.0])
+        asked = np.full(6, -500.0)  # far beyond the toe at the ankles; the knees and hips pass
+        limit.GetInputPort("joint_torque").FixValue(context, asked)
+        device = np.full(6, -7.0)  # the device's own plantarflexion: the person gets that much less
+        limit.GetInputPort("device_torque").FixValue(context, device)
+        out = limit.get_output_port().Eval(context)
+        for k, name in enumerate(JOINTS):
+            assert out[k] == pytest.approx(low + 7.0 if name.startswith("ankle") else -500.0)
+    with pytest.raises(HexoInputError, match="heel_x_m < 0 < toe_x_m"):
+        FootEdgeLimit(0.05, 0.18, h)

@@ -28,7 +28,10 @@ be the cause of the foot rotating off its heel or toe, the failure by which the 
 worse than the unassisted one (its torque added to a user already at the foot's edge); and (ii) zero is
 always allowed, so where the user alone loads the foot beyond c the device falls back to passive, the
 unassisted case, or to pulling the COP back. Within that range the command is the LQR's, which lowers the
-nominal closed loop's sway cost. This is an argument for the foot-rotation failure only, not a proof of
+nominal closed loop's sway cost. The person's side closes the argument: its own foot-edge limit counts the
+device's ankle torque (:class:`hexo_drake.control.postural.FootEdgeLimit`: it feels the centre of pressure,
+whoever moves it), so at the foot's edge the device's torque replaces the person's instead of adding to it, and
+acts earlier (20 ms from sensing against the person's 120 ms). This is an argument for the foot-rotation failure only, not a proof of
 assisted ≥ unassisted for every trial (the estimate has errors, the other constraints are the user's):
 ``tests/test_balance.py`` checks it on cells at every strength.
 

@@ -15,11 +15,16 @@ legs as one and the feet fixed). State (10):
 
 Why a UKF: the accelerometer's measurement function runs through M(s)⁻¹, whose Jacobian an EKF would need
 every update (Drake's autodiff ``Linearize`` of a plant at 100 Hz costs more than the plant step); the UKF
-needs none, is second-order accurate through the large angles of a near-fall, and its 2n + 1 = 21 sigma
-points go through the closed-form chain as one vectorised numpy batch, so an update costs about two chain
-evaluations (``benchmarks/bench_balance.py`` reports it). It is written here in numpy (Wan & van der Merwe
-2000's additive-noise form, α = 1, β = 2, κ = 0): filterpy, the one maintained-looking Python UKF, evaluates
-its sigma points one Python call at a time and has had no release since 2018.
+needs none and is second-order accurate through the large angles of a near-fall. It is Wan & van der Merwe
+2000's additive-noise form (α = 1, β = 2, κ = 0), written here: filterpy, the one maintained-looking Python
+UKF, evaluates its sigma points one Python call at a time and has had no release since 2018. The 2n + 1 = 21
+sigma points go through the closed-form chain (two process substeps, then the measurement) on the chain's
+lumped constants — the equations of :mod:`hexo_drake.models.reduced` written out for one state — and the whole
+update (sigma points, means, gain) is one numba-compiled kernel, :func:`_ukf_step`, so that no numpy call is
+made per sigma point; the numpy chain stays the reference (``tests/test_estimation.py`` checks the kernels
+against it). An update costs about a twentieth of the batched numpy chain's (side by side: 0.11 against
+2.1 ms on a loaded machine whose plant step took 1.1 ms; ``benchmarks/bench_balance.py`` reports it against the
+plant step). Numba compiles it on first use (43 s at load average 7 on 2 cores) and caches it on disk.
 
 The LeafSystem holds mean and covariance as discrete state (10 + 100), updated every ``period_s`` at
 ``offset_s`` (predict over the period under the command then applied, then correct with the sample just
@@ -34,10 +39,12 @@ later, an estimate 1.5-2 samples old (``tests/test_estimation.py``'s translation
 import dataclasses
 
 import numpy as np
+from numba import njit
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from hexo_drake.errors import HexoInputError, require_positive
 from hexo_drake.models.reduced import CHAIN_JOINTS, SagittalChain
+from hexo_drake.models.seated_knee import STANDARD_GRAVITY
 from hexo_drake.models.sensors import MEASUREMENT_SIZE, NUM_ENCODERS, ExoSensorParameters
 from hexo_drake.mtg import JOINTS
 
@@ -111,6 +118,161 @@ def _check_covariance(name: str, matrix: np.ndarray, size: int) -> np.ndarray:
     return matrix
 
 
+@njit(cache=True)
+def _chain_acceleration(s, sdot, tau, P, Q, mu, inertia, reflected, viscous):
+    """s̈ (a tuple of 3) of the reduced chain (:meth:`SagittalChain.acceleration`) at one state (s, ṡ each a
+    tuple of 3) under the joint torques ``tau`` (3): φ = T s with T = −tril(1), M(s) s̈ = τ − bias(s, ṡ)."""
+    phi = (-s[0], -(s[0] + s[1]), -(s[0] + s[1] + s[2]))
+    phidot = (-sdot[0], -(sdot[0] + sdot[1]), -(sdot[0] + sdot[1] + sdot[2]))
+    # M_abs (symmetric) and the absolute generalised forces g = c + ∂V/∂φ
+    m00, m11, m22 = P[0, 0] + inertia[0], P[1, 1] + inertia[1], P[2, 2] + inertia[2]
+    c01, s01 = np.cos(phi[1] - phi[0]), np.sin(phi[1] - phi[0])
+    c02, s02 = np.cos(phi[2] - phi[0]), np.sin(phi[2] - phi[0])
+    c12, s12 = np.cos(phi[2] - phi[1]), np.sin(phi[2] - phi[1])
+    m01 = c01 * P[0, 1] + s01 * Q[0, 1]
+    m02 = c02 * P[0, 2] + s02 * Q[0, 2]
+    m12 = c12 * P[1, 2] + s12 * Q[1, 2]
+    w0, w1, w2 = phidot[0] ** 2, phidot[1] ** 2, phidot[2] ** 2
+    # M'_ij = −sin(φ_j − φ_i) P_ij + cos(φ_j − φ_i) Q_ij (diagonal: Q_ii)
+    g0 = Q[0, 0] * w0 + (-s01 * P[0, 1] + c01 * Q[0, 1]) * w1 + (-s02 * P[0, 2] + c02 * Q[0, 2]) * w2
+    g1 = (s01 * P[1, 0] + c01 * Q[1, 0]) * w0 + Q[1, 1] * w1 + (-s12 * P[1, 2] + c12 * Q[1, 2]) * w2
+    g2 = (s02 * P[2, 0] + c02 * Q[2, 0]) * w0 + (s12 * P[2, 1] + c12 * Q[2, 1]) * w1 + Q[2, 2] * w2
+    g0 += STANDARD_GRAVITY * (mu[0, 0] * np.cos(phi[0]) - mu[0, 1] * np.sin(phi[0]))
+    g1 += STANDARD_GRAVITY * (mu[1, 0] * np.cos(phi[1]) - mu[1, 1] * np.sin(phi[1]))
+    g2 += STANDARD_GRAVITY * (mu[2, 0] * np.cos(phi[2]) - mu[2, 1] * np.sin(phi[2]))
+    # M = Tᵀ M_abs T + 2 N²J I and Tᵀ g: with T = −tril(1), sums over the indices at or after each one
+    a22 = m22
+    a12 = m12 + m22
+    a11 = m11 + 2 * m12 + m22
+    a02 = m02 + m12 + m22
+    a01 = m01 + m02 + m11 + 2 * m12 + m22
+    a00 = m00 + 2 * (m01 + m02 + m12) + m11 + m22
+    a00, a11, a22 = a00 + 2 * reflected, a11 + 2 * reflected, a22 + 2 * reflected
+    r0 = tau[0] - 2 * viscous * sdot[0] + g0 + g1 + g2
+    r1 = tau[1] - 2 * viscous * sdot[1] + g1 + g2
+    r2 = tau[2] - 2 * viscous * sdot[2] + g2
+    # M is symmetric positive definite: its Cholesky factor, written out
+    l00 = np.sqrt(a00)
+    l10, l20 = a01 / l00, a02 / l00
+    l11 = np.sqrt(a11 - l10 * l10)
+    l21 = (a12 - l20 * l10) / l11
+    l22 = np.sqrt(a22 - l20 * l20 - l21 * l21)
+    y0 = r0 / l00
+    y1 = (r1 - l10 * y0) / l11
+    y2 = (r2 - l20 * y0 - l21 * y1) / l22
+    x2 = y2 / l22
+    x1 = (y1 - l21 * x2) / l11
+    return (y0 - l10 * x1 - l20 * x2) / l00, x1, x2
+
+
+@njit(cache=True)
+def _chain_imu(s, sdot, sddot, links):
+    """(φ̇_HAT, specific force in the pelvis frame x, z) at the IMU (:meth:`SagittalChain.imu`) at one state
+    (tuples of 3); ``links`` (3 × 2): ankle → knee, knee → hip, hip → IMU."""
+    phi = (-s[0], -(s[0] + s[1]), -(s[0] + s[1] + s[2]))
+    phidot = (-sdot[0], -(sdot[0] + sdot[1]), -(sdot[0] + sdot[1] + sdot[2]))
+    phiddot = (-sddot[0], -(sddot[0] + sddot[1]), -(sddot[0] + sddot[1] + sddot[2]))
+    ax, az = 0.0, STANDARD_GRAVITY
+    for i in range(3):
+        c, sn = np.cos(phi[i]), np.sin(phi[i])
+        rx, rz = c * links[i, 0] - sn * links[i, 1], sn * links[i, 0] + c * links[i, 1]
+        ax += -rz * phiddot[i] - rx * phidot[i] ** 2
+        az += rx * phiddot[i] - rz * phidot[i] ** 2
+    c, sn = np.cos(phi[2]), np.sin(phi[2])
+    return phidot[2], c * ax + sn * az, -sn * ax + c * az
+
+
+@njit(cache=True)
+def _propagate(x, out, tau_exo, period, P, Q, mu, inertia, reflected, viscous):
+    """The process model (module doc) on one state ``x`` over one period, into ``out`` (may be ``x``): two
+    semi-implicit Euler substeps."""
+    s, sdot = (x[0], x[1], x[2]), (x[3], x[4], x[5])
+    tau = (tau_exo[0] + x[6], tau_exo[1] + x[7], tau_exo[2] + x[8])
+    h = period / 2
+    for _ in range(2):
+        a = _chain_acceleration(s, sdot, tau, P, Q, mu, inertia, reflected, viscous)
+        sdot = (sdot[0] + h * a[0], sdot[1] + h * a[1], sdot[2] + h * a[2])
+        s = (s[0] + h * sdot[0], s[1] + h * sdot[1], s[2] + h * sdot[2])
+    out[:] = x
+    out[0], out[1], out[2], out[3], out[4], out[5] = s[0], s[1], s[2], sdot[0], sdot[1], sdot[2]
+
+
+@njit(cache=True)
+def _observe(x, out, tau_exo, P, Q, mu, inertia, reflected, viscous, links):
+    """The measurement model (module doc) on one state, into ``out``: encoders (hip, knee, ankle) of each leg,
+    gyro, accelerometer."""
+    s, sdot = (x[0], x[1], x[2]), (x[3], x[4], x[5])
+    tau = (tau_exo[0] + x[6], tau_exo[1] + x[7], tau_exo[2] + x[8])
+    sddot = _chain_acceleration(s, sdot, tau, P, Q, mu, inertia, reflected, viscous)
+    rate, fx, fz = _chain_imu(s, sdot, sddot, links)
+    out[0], out[1], out[2], out[3], out[4], out[5] = s[2], s[1], s[0], s[2], s[1], s[0]
+    out[6], out[7], out[8] = rate + x[9], fx, fz
+
+
+@njit(cache=True)
+def _propagate_all(X, tau_exo, period, P, Q, mu, inertia, reflected, viscous):
+    """:func:`_propagate` on every sigma point (rows of ``X``), in place."""
+    for k in range(X.shape[0]):
+        _propagate(X[k], X[k], tau_exo, period, P, Q, mu, inertia, reflected, viscous)
+
+
+@njit(cache=True)
+def _observe_all(X, Z, tau_exo, P, Q, mu, inertia, reflected, viscous, links):
+    """:func:`_observe` of every sigma point (rows of ``X``) into the rows of ``Z``."""
+    for k in range(X.shape[0]):
+        _observe(X[k], Z[k], tau_exo, P, Q, mu, inertia, reflected, viscous, links)
+
+
+@njit(cache=True)
+def _sigma_points(mean, covariance):
+    """mean and mean ± the columns of √(n P) (Cholesky; clipped to positive semi-definite by an
+    eigendecomposition when round-off in a diverging, falling trial has made P indefinite)."""
+    n = mean.size
+    A = n * (covariance + covariance.T) / 2
+    L = np.zeros((n, n))
+    definite = True
+    for j in range(n):
+        d = A[j, j] - np.sum(L[j, :j] ** 2)
+        if not d > 0:
+            definite = False
+            break
+        L[j, j] = np.sqrt(d)
+        for i in range(j + 1, n):
+            L[i, j] = (A[i, j] - np.sum(L[i, :j] * L[j, :j])) / L[j, j]
+    if not definite:
+        w, V = np.linalg.eigh(A)
+        L = V * np.sqrt(np.maximum(w, n * 1e-12))
+    X = np.empty((2 * n + 1, n))
+    X[0] = mean
+    for k in range(n):
+        X[1 + k] = mean + L[:, k]
+        X[1 + n + k] = mean - L[:, k]
+    return X
+
+
+@njit(cache=True)
+def _ukf_step(mean, covariance, measurement, tau_exo, period, Q_noise, R_noise, weights_mean, weights_cov,
+              P, Q, mu, inertia, reflected, viscous, links):
+    """One predict + update (:meth:`UnscentedKalmanFilter.step`)."""
+    X = _sigma_points(mean, covariance)
+    count = X.shape[0]
+    _propagate_all(X, tau_exo, period, P, Q, mu, inertia, reflected, viscous)
+    mean = weights_mean @ X
+    D = X - mean
+    covariance = (weights_cov[:, None] * D).T @ D + Q_noise
+    X = _sigma_points(mean, covariance)
+    Z = np.empty((count, R_noise.shape[0]))
+    _observe_all(X, Z, tau_exo, P, Q, mu, inertia, reflected, viscous, links)
+    z = weights_mean @ Z
+    DZ = Z - z
+    S = (weights_cov[:, None] * DZ).T @ DZ + R_noise
+    cross = (weights_cov[:, None] * (X - mean)).T @ DZ
+    gain = np.linalg.solve(S, cross.T).T
+    mean = mean + gain @ (measurement - z)
+    covariance = covariance - gain @ S @ gain.T
+    return mean, (covariance + covariance.T) / 2
+
+
 class UnscentedKalmanFilter(LeafSystem):
     """The UKF (module doc). Inputs ``measurement`` (9) and ``exo_command`` (6, N·m, order
     :data:`hexo_drake.mtg.JOINTS`, the exoskeleton's joints without their ``exo_`` prefix); output
@@ -136,64 +298,28 @@ class UnscentedKalmanFilter(LeafSystem):
         self._weights_mean = np.r_[0.0, np.full(2 * n, 1 / (2 * n))]  # α = 1, κ = 0: λ = 0
         self._weights_cov = np.r_[2.0, np.full(2 * n, 1 / (2 * n))]  # + 1 − α² + β, β = 2
         self._E = legs_to_chain()
+        self._constants = (chain._P, chain._Q, chain._mu, np.array(chain.inertia_kg_m2, float),
+                           chain.reflected_inertia_kg_m2, chain.viscous_friction_Nms_per_rad,
+                           np.array([chain.link_m[0], chain.link_m[1], chain.imu_m], float))
         self._measurement = self.DeclareVectorInputPort("measurement", MEASUREMENT_SIZE)
         self._command = self.DeclareVectorInputPort("exo_command", len(JOINTS))
         self.DeclareDiscreteState(np.r_[x0, P0.ravel()])
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, offset_s, self._update)
         self.DeclareVectorOutputPort("estimate", STATE_SIZE, self._output, prerequisites_of_calc={self.xd_ticket()})
 
-    def _sigma_points(self, mean: np.ndarray, covariance: np.ndarray) -> np.ndarray:
-        n = STATE_SIZE
-        try:
-            L = np.linalg.cholesky(n * covariance)
-        except np.linalg.LinAlgError:  # round-off in a diverging (falling) trial: clip to PSD
-            w, V = np.linalg.eigh((covariance + covariance.T) / 2)
-            L = V * np.sqrt(n * np.maximum(w, 1e-12))
-        return np.vstack([mean, mean + L.T, mean - L.T])
-
-    def _mean_cov(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        mean = self._weights_mean @ points
-        d = points - mean
-        return mean, (self._weights_cov[:, None] * d).T @ d
-
-    def propagate(self, X: np.ndarray, tau_exo: np.ndarray) -> np.ndarray:
-        """The process model on a batch of states (… × 10) over one period."""
-        s, sdot, tau_h, bias = X[:, :3], X[:, 3:6], X[:, 6:9], X[:, 9:]
-        h = self.period_s / 2
-        for _ in range(2):
-            sdot = sdot + h * self.chain.acceleration(s, sdot, tau_exo + tau_h)
-            s = s + h * sdot
-        return np.hstack([s, sdot, tau_h, bias])
-
-    def measure(self, X: np.ndarray, tau_exo: np.ndarray) -> np.ndarray:
-        """The measurement model on a batch of states (… × 9)."""
-        s, sdot, tau_h, bias = X[:, :3], X[:, 3:6], X[:, 6:9], X[:, 9]
-        sddot = self.chain.acceleration(s, sdot, tau_exo + tau_h)
-        rate, specific = self.chain.imu(s, sdot, sddot)
-        leg = s[:, [2, 1, 0]]  # (hip, knee, ankle)
-        return np.hstack([leg, leg, (rate + bias)[:, None], specific])
-
     def step(self, mean: np.ndarray, covariance: np.ndarray, measurement: np.ndarray,
              command: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One predict + update (mean, covariance) → (mean, covariance)."""
-        tau_exo = self._E @ command
-        mean, covariance = self._mean_cov(self.propagate(self._sigma_points(mean, covariance), tau_exo))
-        covariance = covariance + self.Q
-        X = self._sigma_points(mean, covariance)
-        Z = self.measure(X, tau_exo)
-        z, S = self._mean_cov(Z)
-        S = S + self.R
-        cross = (self._weights_cov[:, None] * (X - mean)).T @ (Z - z)
-        gain = np.linalg.solve(S, cross.T).T
-        mean = mean + gain @ (measurement - z)
-        covariance = covariance - gain @ S @ gain.T
-        return mean, (covariance + covariance.T) / 2
+        # writable copies: one compiled signature whether the arrays come from a Context (read-only) or not
+        return _ukf_step(np.array(mean, float), np.array(covariance, float), np.array(measurement, float),
+                         self._E @ command, self.period_s, self.Q, self.R, self._weights_mean, self._weights_cov,
+                         *self._constants)
 
     def _update(self, context, discrete_state):
         x = context.get_discrete_state_vector().value()
         mean, covariance = self.step(x[:STATE_SIZE], x[STATE_SIZE:].reshape(STATE_SIZE, STATE_SIZE),
                                      self._measurement.Eval(context), self._command.Eval(context))
-        discrete_state.get_mutable_vector().SetFromVector(np.r_[mean, covariance.ravel()])
+        discrete_state.get_mutable_vector().SetFromVector(np.concatenate((mean, covariance.ravel())))
 
     def _output(self, context, output: BasicVector):
         output.SetFromVector(context.get_discrete_state_vector().value()[:STATE_SIZE])

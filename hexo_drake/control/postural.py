@@ -7,8 +7,8 @@ Each update (``update_period_s``) the nervous system asks for joint torques (mod
     τ_j     = ½ [τ_g,j − k_j G_j (q_j(t) − q_ref,j) − d_j G_j q̇_j(t)]   (knee, hip),
 
 less the MTGs' passive torque at the reference posture, the ankle torque held to what the foot can carry
-(−½ m g x_toe ≤ τ_ankle / c_COP ≤ ½ m g |x_heel|: the centre of pressure stays within the fraction c_COP of the
-foot, as a person avoids rolling onto heel or toes while keeping the feet in place). θ is the body's sway
+(:class:`FootEdgeLimit`: the centre of pressure within a fraction c_COP of the foot's physical edges, from the
+ground's actual reaction on the feet, as the person keeps its feet in place). θ is the body's sway
 angle, the tilt of the
 ankle → COM line (human and worn device), linearised about the reference posture; λ one lumped
 sensorimotor delay (Peterka 2002; Welch & Ting 2009: 100-150 ms); K_p, K_d Peterka's multiples of the
@@ -22,31 +22,36 @@ on every joint or segment does not hold a three-link inverted pendulum: its fast
 unstable under a 120 ms delay.)
 
 The joint torque is split into the flexor and the extensor generator of Eq. 2 by inverting the user's own
-isometric capacity at the reference posture,
+capacity at the current joint state (:class:`MtgAllocation`),
 
     e_fx = sat₀¹((c + max(σ τ, 0)) / C_fx),   e_ex = sat₀¹((c + max(−σ τ, 0)) / C_ex),
 
-(σ the model-to-anatomical sign, C = τ_iso τ_θ(θ_ref) of the user's MTGs, c a co-contraction torque that adds
-no net torque), and the excitations e pass a first-order activation dynamics to the MTGs' a_fx, a_ex:
-below saturation the MTGs deliver τ. A weaker user (strength factor < 1 in its MTGs) runs the same law
-with the same gains, so needs higher activations and saturates at a = 1 sooner: the model is weaker, not
-smarter.
+(σ the model-to-anatomical sign, C(q, q̇) = τ_iso τ_θ(θ) τ_ω(ω) the generator's torque at full activation at
+the joints' current angle and speed (:func:`generator_capacity`), c a co-contraction torque that adds no net
+torque), and the excitations e pass a first-order activation dynamics (time constant τ_a) to the MTGs' a_fx,
+a_ex. So the limits the person meets are its own muscles': below saturation the MTGs deliver τ, at e = 1 a
+generator gives all it has at that angle and speed (less when shortening fast, more when lengthening), and its
+torque rises from rest at most at C / τ_a (the rate of torque development). A weaker user
+(strength factor < 1 in its MTGs) runs the same law with the same gains, so needs higher activations and
+saturates sooner and rises slower: the model is weaker, not smarter. ASSUMED: the person's internal model of
+its muscles compensates their torque-angle-velocity at the current state without delay, as the intrinsic
+impedance acts.
 
-The whole law is Drake primitives (C++): DiscreteTimeDelay → AffineSystem (sway loop) and AffineSystem
-(intrinsic loop) → Adder → Saturation (COP) → AffineSystem (split) → Saturation → AffineSystem (capacity) →
-Saturation → LinearSystem (activation dynamics), so a step costs no Python.
+The law is Drake primitives (C++) but for two small vectorised Python LeafSystems: DiscreteTimeDelay →
+AffineSystem (sway loop) and AffineSystem (intrinsic loop) → Adder → :class:`FootEdgeLimit` (COP) →
+:class:`MtgAllocation` → Saturation (excitation) → LinearSystem (activation dynamics).
 """
 
 import dataclasses
 
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Adder, AffineSystem, DiscreteTimeDelay, LinearSystem, Saturation
 
 from hexo_drake.errors import HexoInputError
 from hexo_drake.models.reduced import CHAIN_JOINTS, SagittalChain
 from hexo_drake.models.seated_knee import STANDARD_GRAVITY
-from hexo_drake.mtg import JOINTS, MtgCoefficients, joint_torques
+from hexo_drake.mtg import JOINTS, MtgCoefficients, _angle_scaling, _velocity_scaling, joint_torques
 
 HUMAN_POSITIONS = 9
 """The whole-body ``human_state`` is q then v of pelvis_x, pelvis_z, pelvis_pitch and the joints of :data:`JOINTS`."""
@@ -66,11 +71,18 @@ class PosturalGains:
     - ``intrinsic_stiffness_factor`` 1.5, ``intrinsic_damping_factor_s`` 0.1 (knee, hip): ASSUMED. Intrinsic
       stiffness is of the order of the toppling stiffness (Loram & Lakie 2002, J Physiol 545:1041: 0.9 m g h
       at the ankle); above 1 it keeps each joint upright by itself; 0.1 s keeps the fast knee-hip modes damped.
-    - ``cop_margin`` 0.9: ASSUMED, the COP kept within 90 % of the heel-to-ankle and ankle-to-toe lengths.
+    - ``cop_margin`` 0.9: ASSUMED, the fraction of the foot's physical edges (heel-to-ankle, ankle-to-toe) the
+      person lets its centre of pressure reach, the edge computed from the ground's actual reaction
+      (:class:`FootEdgeLimit`). At the edge itself (1) the foot's rotation on its toe is neutrally stable and the
+      strongest user, whose torque rises fastest, rolls its foot off the ground (heel lift) in translations its
+      70 % counterpart recovers from; at 0.94 it still does (measured on the default translations); the
+      envelope's sensitivity to it is reported
+      (:func:`hexo_drake.studies.balance_envelope.sensitivity_table`).
     - ``cocontraction_Nm`` 2 N·m: ASSUMED, a low tone in quiet stance (≈ 1-4 % of the young adult's
       isometric torques).
     - ``activation_time_constant_s`` 0.01: Thelen 2003's activation time constant (DESIGN §5), one
-      linear first-order lag (the 40 ms deactivation is left out: the sway loop's phase margin is small).
+      linear first-order lag (the 40 ms deactivation is left out: the sway loop's phase margin is small); it
+      sets the rate of torque development C / τ_a.
     - ``update_period_s`` 5 ms: the whole-body plant's step.
     """
 
@@ -129,16 +141,96 @@ def sway_angle_gradient(chain: SagittalChain, s_ref: np.ndarray, step: float = 1
     return np.array([(theta(s_ref + e) - theta(s_ref - e)) / (2 * step) for e in step * np.eye(3)])
 
 
+def generator_capacity(coefficients: MtgCoefficients, q_joints: np.ndarray,
+                       v_joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(C_fx, C_ex) (N·m, ≥ 0): each generator's active torque at full activation at the joints' angles
+    ``q_joints`` and speeds ``v_joints`` (model signs), Eq. 2's τ_iso τ_θ(θ) τ_ω(ω) at the user's strength (ω
+    positive in the generator's own direction: the flexor's is the extensor's negated)."""
+    c = coefficients
+    theta, omega = c.sign * np.asarray(q_joints, float), c.sign * np.asarray(v_joints, float)
+    both = np.hstack([c.shape_fx, c.shape_ex])
+    scale = _angle_scaling(np.r_[theta, theta], both[0], both[1]) * _velocity_scaling(
+        np.r_[omega, -omega], both[2], both[3], both[4])
+    capacity = np.r_[c.tau_iso_fx_Nm, c.tau_iso_ex_Nm] * scale
+    n = len(c.sign)
+    return capacity[:n], capacity[n:]
+
+
 def isometric_capacity(coefficients: MtgCoefficients, q_joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(C_fx, C_ex) (N·m, > 0): each generator's torque at full activation, zero velocity and ``q_joints``."""
-    zeros, ones = np.zeros_like(q_joints), np.ones_like(q_joints)
-    passive = joint_torques(coefficients, zeros, zeros, q_joints, zeros)
-    flexor = coefficients.sign * (joint_torques(coefficients, ones, zeros, q_joints, zeros) - passive)
-    extensor = -coefficients.sign * (joint_torques(coefficients, zeros, ones, q_joints, zeros) - passive)
+    """(C_fx, C_ex) (N·m, > 0): :func:`generator_capacity` at zero velocity."""
+    flexor, extensor = generator_capacity(coefficients, q_joints, np.zeros_like(np.asarray(q_joints, float)))
     if min(flexor.min(), extensor.min()) <= 0:
         raise HexoInputError("postural control: a generator has no isometric capacity at the reference posture "
                              "(outside its angle range)")
     return flexor, extensor
+
+
+class FootEdgeLimit(LeafSystem):
+    """The ankle torques held to what the feet can carry: a massless flat foot whose sole is ``h`` below the
+    ankle, loaded by the ground's reaction (F_x, F_z) at its centre of pressure x_c (from the ankle), carries
+    the ankles' torque τ (both legs, model signs: τ > 0 dorsiflexes) with x_c = −(τ + h F_x) / F_z, so x_c within
+    the foot's edges c·x_heel … c·x_toe bounds each leg's ankle torque by
+
+        ½ (−c F_z x_toe − h F_x) ≤ τ_ankle ≤ ½ (−c F_z x_heel − h F_x)
+
+    (c = ``cop_margin``, 1 the physical edge; the shear term is the platform's acceleration and the body's
+    braking carried through the ankle height), less what the worn device's ankle torque already puts on the foot
+    (its actuators' torque, friction included: the person feels the centre of pressure, whoever moves it).
+    ASSUMED: the person feels its centre of pressure nearing the edge without delay (plantar
+    mechanoreceptors). Inputs ``joint_torque`` (n), ``ground_reaction`` ([F_x, F_z, x_cop], the whole body's:
+    the platform's force on the feet) and ``device_torque`` (n, the exoskeleton's joint torques, order
+    :data:`JOINTS`); output ``joint_torque`` (n), the other joints passed through."""
+
+    def __init__(self, heel_x_m: float, toe_x_m: float, ankle_height_m: float, cop_margin: float = 1.0):
+        super().__init__()
+        if not (heel_x_m < 0 < toe_x_m and ankle_height_m > 0):
+            raise HexoInputError(f"postural control: the foot needs heel_x_m < 0 < toe_x_m and ankle_height_m > 0, "
+                                 f"got {heel_x_m}, {toe_x_m}, {ankle_height_m}")
+        self.edges = cop_margin * np.array([toe_x_m, heel_x_m])
+        self.ankle_height_m = float(ankle_height_m)
+        self._ankles = [JOINTS.index(f"ankle_{side}") for side in ("r", "l")]
+        self._torque = self.DeclareVectorInputPort("joint_torque", len(JOINTS))
+        self._reaction = self.DeclareVectorInputPort("ground_reaction", 3)
+        self._device = self.DeclareVectorInputPort("device_torque", len(JOINTS))
+        self.DeclareVectorOutputPort("joint_torque", len(JOINTS), self._calc, prerequisites_of_calc={
+            self._torque.ticket(), self._reaction.ticket(), self._device.ticket()})
+
+    def limits(self, ground_reaction: np.ndarray) -> tuple[float, float]:
+        """(lowest, highest) ankle torque of one leg (N·m) under ``ground_reaction``."""
+        fx, fz = float(ground_reaction[0]), max(float(ground_reaction[1]), 0.0)
+        low, high = (-fz * self.edges - self.ankle_height_m * fx) / 2
+        return low, high
+
+    def _calc(self, context, output):
+        tau = self._torque.Eval(context).copy()
+        low, high = self.limits(self._reaction.Eval(context))
+        device = self._device.Eval(context)[self._ankles]
+        tau[self._ankles] = np.clip(tau[self._ankles], low - device, high - device)
+        output.SetFromVector(tau)
+
+
+class MtgAllocation(LeafSystem):
+    """The demand on each generator as a fraction of its capacity at the current joint state (module doc):
+    inputs ``joint_torque`` (n, N·m, model signs, the torques asked) and ``human_state`` (18); output
+    ``capacity_used`` (2n, flexors then extensors): (c + max(±σ τ, 0)) / C(q, q̇), the excitation below 1, the
+    generator saturated at or above it (one without capacity at its state counts as saturated)."""
+
+    def __init__(self, coefficients: MtgCoefficients, cocontraction_Nm: float):
+        super().__init__()
+        self.coefficients, self.cocontraction_Nm = coefficients, float(cocontraction_Nm)
+        n = len(coefficients.sign)
+        self._torque = self.DeclareVectorInputPort("joint_torque", n)
+        self._state = self.DeclareVectorInputPort("human_state", HUMAN_STATE_SIZE)
+        self.DeclareVectorOutputPort("capacity_used", 2 * n, self._calc,
+                                     prerequisites_of_calc={self._torque.ticket(), self._state.ticket()})
+
+    def _calc(self, context, output):
+        tau, x = self._torque.Eval(context), self._state.Eval(context)
+        joints = slice(_FIRST_JOINT, HUMAN_POSITIONS)
+        capacity = np.concatenate(generator_capacity(self.coefficients, x[joints], x[HUMAN_POSITIONS:][joints]))
+        torque = self.coefficients.sign * tau
+        asked = self.cocontraction_Nm + np.maximum(np.r_[torque, -torque], 0.0)
+        output.SetFromVector(asked / np.maximum(capacity, 1e-9))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -193,10 +285,14 @@ def hold_offset(law: FeedbackLaw, held_state: np.ndarray, q_ref: np.ndarray) -> 
 
 
 def postural_controller(chain: SagittalChain, coefficients: MtgCoefficients, q_ref: np.ndarray,
-                        gains: PosturalGains = PosturalGains(), hold: np.ndarray | None = None) -> Diagram:
-    """The postural control Diagram (module doc): input ``human_state`` (18), output ``activation`` (12:
-    flexors then extensors, order :data:`JOINTS`). ``q_ref``: the reference human positions (9, those of
-    ``human_state``; legs equal, feet flat), about which the law holds the body still.
+                        ankle_height_m: float, gains: PosturalGains = PosturalGains(),
+                        hold: np.ndarray | None = None) -> Diagram:
+    """The postural control Diagram (module doc): inputs ``human_state`` (18), ``ground_reaction`` (3) and
+    ``device_torque`` (6) (:class:`FootEdgeLimit`'s; ``ankle_height_m`` the ankle above the sole's contact
+    plane), outputs ``activation`` (12:
+    flexors then extensors, order :data:`JOINTS`) and ``capacity_used`` (12, :class:`MtgAllocation`'s).
+    ``q_ref``: the reference human positions (9, those of ``human_state``; legs equal, feet flat), about which
+    the law holds the body still.
 
     ``hold`` (:func:`hold_offset`): a lean-and-release trial. The Diagram then has a second input ``held``
     (1: 1 while the tether holds the body, 0 once released); the person perceives it through the same
@@ -204,8 +300,7 @@ def postural_controller(chain: SagittalChain, coefficients: MtgCoefficients, q_r
     sway command, so no command changes before λ after the release."""
     n = len(JOINTS)
     law = feedback_law(chain, coefficients, q_ref, gains)
-    split = np.vstack([np.diag(coefficients.sign), -np.diag(coefficients.sign)])  # anatomical, ±
-    capacity = np.concatenate(isometric_capacity(coefficients, np.asarray(q_ref, float)[_FIRST_JOINT:]))
+    isometric_capacity(coefficients, np.asarray(q_ref, float)[_FIRST_JOINT:])  # every generator can act there
     alpha = np.exp(-gains.update_period_s / gains.activation_time_constant_s)
 
     def gain(D, y0):  # a stateless AffineSystem y = D u + y0
@@ -226,16 +321,9 @@ def postural_controller(chain: SagittalChain, coefficients: MtgCoefficients, q_r
         builder.Connect(perceived.get_output_port(), relax.get_input_port())
         builder.Connect(relax.get_output_port(), total.get_input_port(2))
         builder.ExportInput(perceived.get_input_port(), "held")
-    low, high = np.full(n, -np.inf), np.full(n, np.inf)
-    weight = chain.total_mass_kg * STANDARD_GRAVITY * gains.cop_margin / 2
-    for side in ("r", "l"):
-        ankle = JOINTS.index(f"ankle_{side}")
-        low[ankle], high[ankle] = -weight * chain.toe_x_m, -weight * chain.heel_x_m  # τ > 0 dorsiflexes
-    cop = builder.AddNamedSystem("cop_limit", Saturation(low, high))
-    flexor_extensor = builder.AddNamedSystem("flexor_extensor", gain(split, np.zeros(2 * n)))
-    one_sided = builder.AddNamedSystem("one_sided", Saturation(np.zeros(2 * n), np.full(2 * n, np.inf)))
-    normalise = builder.AddNamedSystem("isometric_capacity", gain(np.diag(1 / capacity),
-                                                                  gains.cocontraction_Nm / capacity))
+    cop = builder.AddNamedSystem("cop_limit", FootEdgeLimit(chain.heel_x_m, chain.toe_x_m, ankle_height_m,
+                                                            gains.cop_margin))
+    allocation = builder.AddNamedSystem("mtg_allocation", MtgAllocation(coefficients, gains.cocontraction_Nm))
     bounded = builder.AddNamedSystem("excitation_bounds", Saturation(np.zeros(2 * n), np.ones(2 * n)))
     dynamics = builder.AddNamedSystem("activation_dynamics", LinearSystem(
         alpha * np.eye(2 * n), (1 - alpha) * np.eye(2 * n), np.eye(2 * n), np.zeros((2 * n, 2 * n)),
@@ -243,12 +331,17 @@ def postural_controller(chain: SagittalChain, coefficients: MtgCoefficients, q_r
     builder.Connect(delay.get_output_port(), sway.get_input_port())
     builder.Connect(sway.get_output_port(), total.get_input_port(0))
     builder.Connect(intrinsic.get_output_port(), total.get_input_port(1))
-    for a, b in ((total, cop), (cop, flexor_extensor), (flexor_extensor, one_sided), (one_sided, normalise),
-                 (normalise, bounded), (bounded, dynamics)):
-        builder.Connect(a.get_output_port(), b.get_input_port())
+    builder.Connect(total.get_output_port(), cop.GetInputPort("joint_torque"))
+    builder.Connect(cop.get_output_port(), allocation.GetInputPort("joint_torque"))
+    builder.Connect(allocation.get_output_port(), bounded.get_input_port())
+    builder.Connect(bounded.get_output_port(), dynamics.get_input_port())
     builder.ExportInput(delay.get_input_port(), "human_state")
     builder.ConnectInput("human_state", intrinsic.get_input_port())
+    builder.ConnectInput("human_state", allocation.GetInputPort("human_state"))
+    builder.ExportInput(cop.GetInputPort("ground_reaction"), "ground_reaction")
+    builder.ExportInput(cop.GetInputPort("device_torque"), "device_torque")
     builder.ExportOutput(dynamics.get_output_port(), "activation")
+    builder.ExportOutput(allocation.get_output_port(), "capacity_used")
     diagram = builder.Build()
     diagram.set_name("postural_control")
     return diagram

@@ -141,6 +141,7 @@ class CuffForces(LeafSystem):
     def __init__(self, plant: MultibodyPlant, bushings: list):
         super().__init__()
         self._plant, self._bushings = plant, bushings
+        self._frames = [bushing.frameA() for bushing in bushings]
         self._plant_context = plant.CreateDefaultContext()
         self._state = self.DeclareVectorInputPort("plant_state", plant.num_multibody_states())
         self.DeclareVectorOutputPort("cuff_forces", 3 * len(bushings), self._calc,
@@ -149,10 +150,10 @@ class CuffForces(LeafSystem):
     def _calc(self, context, output: BasicVector):
         self._plant.SetPositionsAndVelocities(self._plant_context, self._state.Eval(context))
         values = []
-        for bushing in self._bushings:
+        for bushing, frame in zip(self._bushings, self._frames):
             # Drake returns F_A_A (expressed in the strap frame A, which turns with the segment).
-            R_WA = bushing.frameA().CalcRotationMatrixInWorld(self._plant_context)
+            R_WA = frame.CalcRotationMatrixInWorld(self._plant_context).matrix()
             F = bushing.CalcBushingSpatialForceOnFrameA(self._plant_context)
-            force, moment = R_WA.multiply(F.translational()), R_WA.multiply(F.rotational())
+            force, moment = R_WA @ F.translational(), R_WA @ F.rotational()
             values += [force[0], force[2], -moment[1]]
         output.SetFromVector(values)

@@ -3,7 +3,10 @@ human_exoskeleton_multibody_balance Eq. 1), its centre of pressure and the suppo
 
 - The support surface is a platform body on a prismatic x joint, its top face at z = 0. Its drive is a
   discrete-plant PD actuator (integrated implicitly by SAP) tracking the input ``platform_desired_state``
-  [x, ẋ]: a ramp-and-hold translation perturbs balance, a zero input holds it still.
+  [x, ẋ]: a ramp-and-hold translation perturbs balance, a zero input holds it still. SAP's PD drives the
+  state at the step's end, t + h, toward the input sampled at its start, t, so a moving profile would lag
+  by a step (at 0.35 m/s and h = 5 ms, 1.6 mm behind the same profile run at 0.5 ms);
+  :func:`platform_step_lead` leads the target by h ẋ (left: ½ a h² = 0.04 mm at 3 m/s²).
 - Point contact (default): spheres at the heel and toe of each sole (the exoskeleton's foot plates, or the
   human's feet without an exoskeleton). Hydroelastic (option): a compliant sole box on a rigid platform.
 - :class:`GroundReaction` sums the contact forces between the platform and everything on it, and reports
@@ -69,15 +72,18 @@ class ContactParameters:
 
 @dataclasses.dataclass(frozen=True)
 class PlatformParameters:
-    """The moving support surface. ASSUMED: a 100 kg force-plate carriage 2 m × 1 m; its drive is stiff
-    (1e6 N/m: 1 kN of foot friction moves it by 1 mm) and critically damped (2√(k m) = 2e4 N·s/m)."""
+    """The moving support surface. ASSUMED: a 100 kg force-plate carriage 2 m × 1 m; its drive is a stiff
+    position servo (1e7 N/m: 1 kN of foot friction moves it by 0.1 mm; carrying the 200 kg of platform and body
+    at the default profile's 3 m/s² it trails by 0.06 mm, so the platform runs the stated profile) and critically
+    damped (2√(k m) ≈ 6.3e4 N·s/m). (At 1e6 N/m it trailed by 0.6 mm, with transients that depended on the
+    plant step.)"""
 
     mass_kg: float = 100.0
     length_m: float = 2.0
     width_m: float = 1.0
     thickness_m: float = 0.05
-    drive_stiffness_N_per_m: float = 1.0e6
-    drive_damping_Ns_per_m: float = 2.0e4
+    drive_stiffness_N_per_m: float = 1.0e7
+    drive_damping_Ns_per_m: float = 6.3e4
     drive_force_limit_N: float = 1.0e5
 
     def __post_init__(self):
@@ -102,6 +108,11 @@ def add_platform(plant: MultibodyPlant, parameters: PlatformParameters, contact:
                                                contact.properties(rigid_hydroelastic=contact.model == "hydroelastic"))
     plant.RegisterVisualGeometry(body, X_top, box, "platform_visual", np.array([0.55, 0.55, 0.6, 1.0]))
     return instance, geometry
+
+
+def platform_step_lead(time_step_s: float) -> np.ndarray:
+    """[x, ẋ] → [x + h ẋ, ẋ] (2 × 2): the platform drive's target at the end of a plant step of h (module doc)."""
+    return np.array([[1.0, time_step_s], [0.0, 1.0]])
 
 
 def add_sole(plant: MultibodyPlant, body, heel_x_m: float, toe_x_m: float, sole_z_m: float, width_m: float,
@@ -143,14 +154,19 @@ class GroundReaction(LeafSystem):
     def _calc_reaction(self, context, output: BasicVector):
         results: ContactResults = self._contacts.Eval(context)
         force, moment_y = np.zeros(3), 0.0  # on the feet; moment about the world origin
+        fx = fz = 0.0
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
-            if self._platform not in (info.bodyA_index(), info.bodyB_index()):
+            if info.bodyA_index() == self._platform:
+                sign = 1.0
+            elif info.bodyB_index() == self._platform:
+                sign = -1.0
+            else:
                 continue
-            f = info.contact_force() * (1.0 if info.bodyA_index() == self._platform else -1.0)
-            p = info.contact_point()
-            force += f
-            moment_y += p[2] * f[0] - p[0] * f[2]
+            f, p = info.contact_force(), info.contact_point()
+            fx, fz = fx + sign * f[0], fz + sign * f[2]
+            moment_y += sign * (p[2] * f[0] - p[0] * f[2])
+        force += [fx, 0.0, fz]
         for i in range(results.num_hydroelastic_contacts()):
             info = results.hydroelastic_contact_info(i)
             surface = info.contact_surface()
@@ -165,5 +181,5 @@ class GroundReaction(LeafSystem):
 
     def _calc_polygon(self, context, output: BasicVector):
         poses = self._poses.Eval(context)
-        x = [poses[body].multiply(p)[0] for body, p in self._soles]
+        x = [poses[body].rotation().row(0) @ p + poses[body].translation()[0] for body, p in self._soles]
         output.SetFromVector([min(x), max(x)])

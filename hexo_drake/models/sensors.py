@@ -49,7 +49,7 @@ class ExoSensorParameters:
       up to ±20 mg);
     - IMU on the back plate, 10 cm behind and above the hip centres (where the electronics sit);
     - the sample taken 2 ms before the control tick (``sample_lead_s``): the read-out over the bus and the
-      filter's update (≈ 0.35 ms in numpy here, ``benchmarks/bench_balance.py``) fit in it.
+      filter's update (≈ 0.1 ms, ``benchmarks/bench_balance.py``) fit in it.
     """
 
     sample_period_s: float = 0.01
@@ -97,6 +97,8 @@ class ExoSensorSample(LeafSystem):
     def __init__(self, parameters: ExoSensorParameters):
         super().__init__()
         self.parameters = parameters
+        self._bias, self._imu = parameters.bias, np.asarray(parameters.imu_in_pelvis_m, float)
+        self._gravity = np.array([0.0, STANDARD_GRAVITY])
         self._state = self.DeclareVectorInputPort("exo_state", 2 * EXO_POSITIONS)
         self._held = self.DeclareDiscreteState(MEASUREMENT_SIZE + 2)
         self.DeclarePeriodicDiscreteUpdateEvent(parameters.sample_period_s,
@@ -107,13 +109,14 @@ class ExoSensorSample(LeafSystem):
     def imu_velocity(self, exo_state: np.ndarray) -> np.ndarray:
         """The IMU point's (ẋ, ż) in the world from the exoskeleton state."""
         pitch, rates = exo_state[2], exo_state[EXO_POSITIONS:EXO_POSITIONS + 3]
-        r = _rotate(pitch, self.parameters.imu_in_pelvis_m)
+        r = _rotate(pitch, self._imu)
         return rates[:2] + rates[2] * np.array([-r[1], r[0]])
 
     def exact(self, exo_state: np.ndarray, mean_acceleration: np.ndarray) -> np.ndarray:
         """The bias-laden, noise-free sample for a state and the mean IMU acceleration (world x, z)."""
-        specific = _rotate(-exo_state[2], mean_acceleration + np.array([0.0, STANDARD_GRAVITY]))
-        return np.r_[exo_state[3:EXO_POSITIONS], exo_state[EXO_POSITIONS + 2], specific] + self.parameters.bias
+        specific = _rotate(-exo_state[2], mean_acceleration + self._gravity)
+        return np.concatenate((exo_state[3:EXO_POSITIONS], exo_state[EXO_POSITIONS + 2:EXO_POSITIONS + 3],
+                               specific)) + self._bias
 
     def initialise(self, context, exo_state: np.ndarray) -> None:
         """Start at rest at ``exo_state``: the held sample that of a still device, the previous velocity its own."""
@@ -125,7 +128,7 @@ class ExoSensorSample(LeafSystem):
         velocity = self.imu_velocity(x)
         previous = context.get_discrete_state_vector().value()[MEASUREMENT_SIZE:]
         acceleration = (velocity - previous) / self.parameters.sample_period_s
-        discrete_state.get_mutable_vector().SetFromVector(np.r_[self.exact(x, acceleration), velocity])
+        discrete_state.get_mutable_vector().SetFromVector(np.concatenate((self.exact(x, acceleration), velocity)))
 
     def _output(self, context, output: BasicVector):
         output.SetFromVector(context.get_discrete_state_vector().value()[:MEASUREMENT_SIZE])

@@ -54,7 +54,8 @@ from hexo_drake.models.anthropometry import (SOURCES, GAIT2392_PELVIS_HEIGHT_M, 
                                             segment_length_scale, subject_segments)
 from hexo_drake.models.cuffs import CUFF_KINDS, Cuff, CuffCompliance, CuffForces, add_cuffs
 from hexo_drake.models.exo_actuators import ExoActuatorParameters, ExoActuators, configure_actuators
-from hexo_drake.models.ground import ContactParameters, GroundReaction, PlatformParameters, add_platform, add_sole
+from hexo_drake.models.ground import (ContactParameters, GroundReaction, PlatformParameters, add_platform, add_sole,
+                                      platform_step_lead)
 from hexo_drake.models.imported_segments import PREFIX as IMPORTED_PREFIX
 from hexo_drake.models.imported_segments import ImportedHuman, imported_human, is_imported
 from hexo_drake.models.seated_knee import STANDARD_GRAVITY, _inertial_xml, make_parser
@@ -151,7 +152,9 @@ class WholeBodyConfig:
     Time step 5 ms: the cuffs, the MTGs' velocity term and the actuators' Coulomb friction are explicit in
     SAP's step, the contact, joint limits, PD gains and joint damping implicit; at 5 ms the quiet-standing COM
     stays within 0.6 mm of a 0.5 ms run (the error grows about linearly with the step: 0.9 mm at 7.5 ms,
-    1.2 mm at 10 ms; ``benchmarks/bench_whole_body.py``)."""
+    1.2 mm at 10 ms; ``benchmarks/bench_whole_body.py``), and the balance study's default trial (a 12 cm platform
+    translation, controllers at 5-10 ms) within 0.9 mm (``tests/test_balance_time_step.py``); at 7.5 ms that
+    trial falls. The contact approximations (lagged, similar, sap) and rigid cuffs cost the same within 10 %."""
 
     anthropometry: str = "gait2392"
     """Source of the human's segments: ``gait2392`` or ``de_leva`` scaled to the subject, or
@@ -434,7 +437,8 @@ class WholeBody:
     """The assembled Diagram and handles into it.
 
     Diagram input ports: ``activation`` (12: flexors then extensors, order :data:`HUMAN_JOINTS`),
-    ``platform_desired_state`` (2: x, ẋ), ``applied_generalized_force`` (the plant's, one per velocity;
+    ``platform_desired_state`` (2: x, ẋ; led by a step, :func:`~hexo_drake.models.ground.platform_step_lead`),
+    ``applied_generalized_force`` (the plant's, one per velocity;
     external loads such as a push, zero when left unconnected), ``human_desired_state`` (12: q_d then v_d of the human joints;
     with posture gains), and with an exoskeleton ``exo_command`` (6, N·m) and ``exo_desired_state`` (12; with
     exo posture gains). Output ports: ``plant_state``, ``human_state`` (18), ``exo_state`` (18),
@@ -607,9 +611,11 @@ def populate_plant(plant: MultibodyPlant, subject: Subject, config: WholeBodyCon
     return human, exo, platform, platform_geometry, cuffs, elements, soles
 
 
-def _filter_collisions(plant: MultibodyPlant, scene_graph: SceneGraph, exo, platform_geometry) -> None:
-    """Only soles touch the platform; human soles touch only their plates (not the plates' sole spheres, which
-    sit right under them); plate tops never touch the platform."""
+def filter_collisions(plant: MultibodyPlant, scene_graph: SceneGraph, exo, platform_geometry) -> None:
+    """The whole body's collision filters, for any Diagram built on :func:`populate_plant` (call after Finalize,
+    with its ``exo`` and ``platform_geometry``): only soles touch the platform; human soles touch only their
+    plates (not the plates' sole spheres, which sit right under them); plate tops never touch the platform.
+    Without the device (``exo`` None) nothing is filtered."""
     if exo is None:
         return
     inspector = scene_graph.model_inspector()
@@ -637,7 +643,7 @@ def build_whole_body(subject: Subject, config: WholeBodyConfig = WholeBodyConfig
     plant.set_name("plant")
     human, exo, platform, platform_geometry, cuffs, elements, soles = populate_plant(plant, subject, config)
     plant.Finalize()
-    _filter_collisions(plant, scene_graph, exo, platform_geometry)
+    filter_collisions(plant, scene_graph, exo, platform_geometry)
     _check_actuator_order(plant, human, HUMAN_JOINTS)
 
     mtg = builder.AddNamedSystem("muscle_torque_generators",
@@ -648,7 +654,9 @@ def build_whole_body(subject: Subject, config: WholeBodyConfig = WholeBodyConfig
     builder.Connect(human_joints.get_output_port(), mtg.GetInputPort("joint_state"))
     builder.Connect(mtg.GetOutputPort("torque"), plant.get_actuation_input_port(human))
     builder.ExportInput(mtg.GetInputPort("activation"), "activation")
-    builder.ExportInput(plant.get_desired_state_input_port(platform), "platform_desired_state")
+    lead = builder.AddNamedSystem("platform_step_lead", MatrixGain(platform_step_lead(config.time_step_s)))
+    builder.Connect(lead.get_output_port(), plant.get_desired_state_input_port(platform))
+    builder.ExportInput(lead.get_input_port(), "platform_desired_state")
     builder.ExportInput(plant.get_applied_generalized_force_input_port(), "applied_generalized_force")
     if config.human_posture_gains is not None:
         builder.ExportInput(plant.get_desired_state_input_port(human), "human_desired_state")

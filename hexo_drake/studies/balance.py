@@ -20,10 +20,12 @@ peak COM excursion relative to the feet; smallest margin to the polygon's edge; 
 mechanical energy ∫ Σ|τ q̇| dt.
 
 The recovery envelope: for each perturbation kind, strength and assistance, the largest recovered size by
-bisection on [0, max] (a translation scales the base profile's displacement, peak velocity and peak
-acceleration together, so that its timing is fixed and a larger one is harder: with v and a fixed, a longer
-displacement would only lengthen the constant-velocity cruise, which the body does not feel). The
-bisections run in a local process pool (spawned workers build their own pydrake objects).
+a scan then a bisection on [0, max] to 0.5 cm / 1 N·s (a translation scales the base profile's displacement,
+peak velocity and peak acceleration together, so that its timing is fixed and a larger one is harder: with v
+and a fixed, a longer displacement would only lengthen the constant-velocity cruise, which the body does not
+feel), each cell's edge with the constraint that bound first there. The trials run one a task through the
+sweep runner (:mod:`hexo_drake.studies.balance_envelope`: its process pool or Dask, resumable in
+``envelope.trials_dir``); the recorded figure trials in a local process pool.
 """
 
 import concurrent.futures as cf
@@ -64,6 +66,10 @@ RESPONSE_THRESHOLD_NM = 0.5
 torque, above the controller's numerical noise)."""
 BINDING_CONSTRAINTS = ("foot_rotation", "postural_cop_cap", "com_outside_support", "mtg_saturation", "joint_limit")
 """The constraints a feet-in-place recovery meets (issue scope 1); each trial reports which bound first."""
+SETTLE_S = 0.5
+"""Quiet stance simulated before each trial's t = 0 (:func:`initial_context`): from the posture at rest the
+contact spheres compress (≈ 1 mm) and the COP swings for ≈ 0.3 s (measured, 100 % and 40 % strength) while the
+120 ms feedback delay fills; 0.5 s settles both."""
 MAX_DURATION_S = 120.0
 """The longest trial a scenario may ask for, checked before anything runs: a trial simulates at ≈ 0.4 s
 of wall time per simulated second (measured, assisted) and an envelope runs 6 trials per bisection
@@ -77,13 +83,15 @@ class FallCriteria:
     flexion moves the pelvis by < 2 cm); 1 cm is the COM's settling band (quiet-stance sway ≈ ±1 cm).
     Binding constraints (reported, not falls): the COP within ``cop_edge_m`` 5 mm of the heel or toe is the
     foot about to rotate (ASSUMED: the plates' contact spheres are the edge; 5 mm ≈ 2 % of the foot);
-    an activation ≥ ``saturated_activation`` 0.99 is an MTG at its capacity (ASSUMED)."""
+    a generator asked ≥ ``saturated_fraction`` 0.99 of its capacity at the current joint angle and speed
+    (:class:`~hexo_drake.control.postural.MtgAllocation`'s ``capacity_used``) is an MTG at its capacity (ASSUMED:
+    1 % below it, the allocation's round-off far smaller)."""
 
     foot_lift_m: float = 0.01
     pelvis_drop_m: float = 0.10
     settle_band_m: float = 0.01
     cop_edge_m: float = 0.005
-    saturated_activation: float = 0.99
+    saturated_fraction: float = 0.99
 
     def __post_init__(self):
         for field in dataclasses.fields(self):
@@ -93,31 +101,68 @@ class FallCriteria:
 
 @dataclasses.dataclass(frozen=True)
 class EnvelopeSettings:
-    """A scan then a bisection per kind (:func:`recovery_limit`). ``max_translation_m`` 0.4 and
-    ``max_push_Ns`` 120 are beyond what a young adult withstands without stepping (16 ± 3 cm backward,
-    Koushyar et al. 2019, research notes §10); a lean is held below its static limit
-    (:func:`static_lean_limits`, the COM over the toes). ``scan_points`` sizes max·k/n (k = 1..n) are run
-    first: their outcomes must be monotonic (recovered below, fallen above) before ``steps`` bisections
-    refine the bracket to max/(n·2^steps) (4 and 3: max/32, as 5 bisections on [0, max])."""
+    """A scan then a bisection per cell (:mod:`hexo_drake.studies.balance_envelope`). ``max_translation_m`` 0.32
+    and ``max_push_Ns`` 64 are beyond what a young adult withstands without stepping (16 ± 3 cm backward,
+    Koushyar et al. 2019, research notes §10; a cell recovered at its maximum is reported as such); a lean is
+    held below its static limit (:func:`static_lean_limits`, the COM over the toes). ``scan_points`` sizes
+    max·k/n (k = 1..n) are run first: their outcomes must be monotonic (recovered below, fallen above) before
+    the bracket is bisected down to ``resolution_m`` 0.5 cm, ``resolution_Ns`` 1 N·s, ``resolution_rad`` 0.1°
+    (the defaults: 4 scan trials and 4 bisections a cell). ``trials_dir``: the folder of the trials' runs (a
+    sweep folder: a rerun resumes there, reading back every trial whose scenario it holds, so start a new one
+    after changing the code); empty, a temporary folder. ``scheduler``: a Dask scheduler
+    (``tcp://HOST:PORT``) to run the trials on instead of the scenario's ``workers`` local processes."""
 
     kinds: list[str] = dataclasses.field(default_factory=lambda: ["translation_backward", "push_forward"])
-    max_translation_m: float = 0.4
-    max_push_Ns: float = 120.0
+    max_translation_m: float = 0.32
+    max_push_Ns: float = 64.0
     max_lean_rad: float = 0.3
     scan_points: int = 4
-    steps: int = 3
+    resolution_m: float = 0.005
+    resolution_Ns: float = 1.0
+    resolution_rad: float = math.radians(0.1)
+    trials_dir: str = ""
+    scheduler: str = ""
 
     def __post_init__(self):
         unknown = [k for k in self.kinds if k not in KINDS]
         if unknown or not self.kinds:
             raise HexoInputError(f"envelope: kinds must be a non-empty list of {list(KINDS)}, got {self.kinds}")
-        if min(self.max_translation_m, self.max_push_Ns, self.max_lean_rad) <= 0 or self.steps < 0 \
-                or self.scan_points < 1:
-            raise HexoInputError("envelope: the maxima must be > 0, scan_points >= 1 and steps >= 0")
+        for name in ("max_translation_m", "max_push_Ns", "max_lean_rad", "resolution_m", "resolution_Ns",
+                     "resolution_rad"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise HexoInputError(f"envelope: {name} must be finite and > 0, got {getattr(self, name)}")
+        if self.scan_points < 1:
+            raise HexoInputError(f"envelope: scan_points must be >= 1, got {self.scan_points}")
 
     def maximum(self, kind: str) -> float:
         return {"translation": self.max_translation_m, "push": self.max_push_Ns,
                 "lean": self.max_lean_rad}[kind.split("_")[0]]
+
+    def resolution(self, kind: str) -> float:
+        return {"translation": self.resolution_m, "push": self.resolution_Ns,
+                "lean": self.resolution_rad}[kind.split("_")[0]]
+
+
+@dataclasses.dataclass(frozen=True)
+class SensitivitySettings:
+    """The sensitivity table (:func:`hexo_drake.studies.balance_envelope.sensitivity_table`): ``factors`` of
+    foot_length, cop_cap, delay, strength (empty: none, the default) each stepped either way by
+    ``foot_length_fraction`` 5 %, ``cop_cap_step`` 0.05 of the foot's edge, ``delay_step_s`` 10 ms,
+    ``strength_fraction`` 5 % (ASSUMED: small against each factor's range, a few resolutions of the edge)."""
+
+    factors: list[str] = dataclasses.field(default_factory=list)
+    foot_length_fraction: float = 0.05
+    cop_cap_step: float = 0.05
+    delay_step_s: float = 0.01
+    strength_fraction: float = 0.05
+
+    def __post_init__(self):
+        allowed = ("foot_length", "cop_cap", "delay", "strength")
+        if any(f not in allowed for f in self.factors):
+            raise HexoInputError(f"sensitivity: factors must be among {list(allowed)}, got {self.factors}")
+        for name in ("foot_length_fraction", "cop_cap_step", "delay_step_s", "strength_fraction"):
+            if not 0 < getattr(self, name) < 0.5:
+                raise HexoInputError(f"sensitivity: {name} must be in (0, 0.5), got {getattr(self, name)}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -140,18 +185,26 @@ class BalanceScenario:
     ukf: UkfParameters = UkfParameters()
     fall: FallCriteria = FallCriteria()
     envelope: EnvelopeSettings = EnvelopeSettings()
-    figure_strengths: list[float] = dataclasses.field(default_factory=lambda: [0.4, 0.7])
+    sensitivity: SensitivitySettings = SensitivitySettings()
+    foot_length_m: float | None = None
+    """The feet's ankle-to-toe length (m) instead of the subject's (the sensitivity table's foot factor)."""
+    figure_strengths: list[float] = dataclasses.field(default_factory=lambda: [1.0, 0.7, 0.4])
     seed: int = 0
     workers: int = 2
     wall_clock_budget_s: float = 300.0
     """Wall time one trial may take (s); a default (6 s) trial takes ≈ 2.5 s, the longest allowed
     (:data:`MAX_DURATION_S`) ≈ 50 s."""
+    plant_time_step_s: float = WholeBodyConfig.time_step_s
+    """The whole body's discrete step (s, :class:`~hexo_drake.models.whole_body.WholeBodyConfig`'s 5 ms; the
+    controllers keep their own periods): ``tests/test_balance_time_step.py`` runs the default trial at 0.5 ms as
+    the reference its COM must stay within 1 mm of."""
 
     def __post_init__(self):
         if not self.strength_factors or not self.figure_strengths:
             raise HexoInputError("balance: strength_factors and figure_strengths must not be empty")
         for value in list(self.strength_factors) + list(self.figure_strengths):
             MtgParameters(strength_factor=value)  # validates the range
+        WholeBodyConfig(time_step_s=self.plant_time_step_s)  # validates the step
         onset = max(self.translation.onset_s, self.push.onset_s,
                     self.lean.release_s if "lean_forward" in self.envelope.kinds else 0.0)
         if not self.duration_s > onset + 0.5:
@@ -166,6 +219,9 @@ class BalanceScenario:
             raise HexoInputError(f"balance: workers must be >= 1, got {self.workers}")
         if self.seed < 0:
             raise HexoInputError(f"balance: seed must be >= 0, got {self.seed}")
+        if self.foot_length_m is not None and not 0.1 <= self.foot_length_m <= 0.4:
+            raise HexoInputError(f"balance: foot_length_m must be in [0.1, 0.4] m (ankle to toe tip), got "
+                                 f"{self.foot_length_m}")
 
     def perturbation(self, kind: str, size: float) -> Perturbation:
         """The perturbation of ``kind`` and ``size`` (≥ 0) from the base profiles."""
@@ -197,6 +253,16 @@ class BalanceDiagram:
     q_ref: np.ndarray
     q0: np.ndarray
     tether_force_N: float = 0.0
+    settle_s: float = 0.0
+    """Quiet stance simulated before t = 0 (:func:`initial_context`)."""
+
+
+def scenario_subject(scenario: BalanceScenario):
+    """The scenario's subject, its feet ``foot_length_m`` long where that is given."""
+    subject = load_subject(scenario.subject)
+    if scenario.foot_length_m is None:
+        return subject
+    return dataclasses.replace(subject, segment_lengths_m={**subject.segment_lengths_m, "foot": scenario.foot_length_m})
 
 
 def static_lean_limits(chain: SagittalChain, s_ref: np.ndarray) -> tuple[float, float]:
@@ -207,12 +273,65 @@ def static_lean_limits(chain: SagittalChain, s_ref: np.ndarray) -> tuple[float, 
     return math.asin(chain.heel_x_m / r) - phi, math.asin(chain.toe_x_m / r) - phi
 
 
+def device_controller(scenario: BalanceScenario, wb: WholeBody, chain: SagittalChain, q_ref: np.ndarray) -> Diagram:
+    """The project's device controller (module doc): input ``measurement`` (the sensors' 9,
+    :data:`~hexo_drake.models.sensors.MEASUREMENT_SIZE`) → UKF → LQR assistance → output ``exo_command`` (6, N·m,
+    order :data:`~hexo_drake.mtg.JOINTS`), the command fed back to the filter's prediction."""
+    context = wb.plant.CreateDefaultContext()
+    wb.plant.SetPositions(context, q_ref)
+    qh_ref = wb.plant.GetPositions(context, wb.human)
+    s_ref = chain_coordinates()["r"] @ qh_ref
+    builder = DiagramBuilder()
+    Q, R, P0 = noise_covariances(scenario.ukf, scenario.sensors)
+    x0 = np.r_[s_ref, np.zeros(3), chain.gravity_torque(s_ref), 0.0]
+    # sample, filter, control in that order within each period: the sensors sample sample_lead_s before the
+    # control tick, the filter fuses that sample half-way to the tick (module doc)
+    offset = scenario.ukf.period_s - scenario.sensors.sample_lead_s / 2
+    ukf = builder.AddNamedSystem("ukf", UnscentedKalmanFilter(chain, scenario.ukf.period_s, Q, R, P0, x0,
+                                                              offset_s=offset))
+    user = chain_gain(feedback_law(chain, mtg_coefficients(wb.subject, wb.config.mtg), qh_ref, scenario.postural))
+    assistance = builder.AddSystem(assistance_controller(chain, s_ref, wb.config.actuators.torque_limit_Nm, user,
+                                                         scenario.assistance))
+    builder.Connect(ukf.GetOutputPort("estimate"), assistance.GetInputPort("estimate"))
+    builder.Connect(assistance.GetOutputPort("exo_command"), ukf.GetInputPort("exo_command"))
+    builder.ExportInput(ukf.GetInputPort("measurement"), "measurement")
+    builder.ExportOutput(assistance.GetOutputPort("exo_command"), "exo_command")
+    diagram = builder.Build()
+    diagram.set_name("device_controller")
+    return diagram
+
+
+def _plug_device_controller(builder: DiagramBuilder, device, sensors: Diagram, whole_body: Diagram) -> None:
+    """``device``'s input ``measurement`` (if it has one) from the sensors, its output ``exo_command`` to the
+    actuators; every other input port of ``device`` exported under its own name."""
+    name = device.get_name()
+    if not device.HasOutputPort("exo_command") or device.GetOutputPort("exo_command").size() != len(EXO_JOINTS):
+        raise HexoInputError(f"balance: device controller {name!r} needs an output port 'exo_command' of "
+                             f"{len(EXO_JOINTS)} joint torques (N·m, order {list(JOINTS)})")
+    for i in range(device.num_input_ports()):
+        port = device.get_input_port(i)
+        if port.get_name() != "measurement":
+            builder.ExportInput(port, port.get_name())
+        elif port.size() != sensors.GetOutputPort("measurement").size():
+            raise HexoInputError(f"balance: device controller {name!r}: input 'measurement' must have "
+                                 f"{sensors.GetOutputPort('measurement').size()} elements (6 encoders, gyro, "
+                                 f"accelerometer x, z), has {port.size()}")
+        else:
+            builder.Connect(sensors.GetOutputPort("measurement"), port)
+    builder.Connect(device.GetOutputPort("exo_command"), whole_body.GetInputPort("exo_command"))
+
+
 def build_balance_diagram(scenario: BalanceScenario, strength_factor: float, assisted: bool,
-                          perturbation: Perturbation | None) -> BalanceDiagram:
-    """Whole body + postural control + perturbation sources (+ sensors → UKF → LQR when ``assisted``)."""
-    subject = load_subject(scenario.subject)
+                          perturbation: Perturbation | None, controller=None) -> BalanceDiagram:
+    """Whole body + postural control + perturbation sources (+ sensors → device controller when ``assisted``).
+
+    ``controller``: a user's System (a LeafSystem or Diagram, new for each diagram) in the device-controller slot
+    instead of the project's (:func:`device_controller`): its input ``measurement`` (if any) gets the sensors'
+    9 values, its output ``exo_command`` (6, N·m) drives the actuators, its other inputs are exported from the
+    Diagram under their own names. The Diagram exports the sensors' ``measurement`` whenever ``assisted``."""
+    subject = scenario_subject(scenario)
     config = WholeBodyConfig(anthropometry=scenario.anthropometry, human_posture_gains=None,
-                             mtg=MtgParameters(strength_factor=strength_factor))
+                             mtg=MtgParameters(strength_factor=strength_factor), time_step_s=scenario.plant_time_step_s)
     wb = build_whole_body(subject, config)
     chain = sagittal_chain(wb, scenario.sensors.imu_in_pelvis_m)
     plant = wb.plant
@@ -256,46 +375,57 @@ def build_balance_diagram(scenario: BalanceScenario, strength_factor: float, ass
     builder = DiagramBuilder()
     builder.AddSystem(wb.diagram)
     d = wb.diagram
-    postural = builder.AddSystem(postural_controller(chain, coefficients, qh_ref, scenario.postural, hold))
+    sole_depth = wb.geometry.ankle_height_m + wb.config.exo.foot_plate_thickness_m  # ankle above the contact plane
+    postural = builder.AddSystem(postural_controller(chain, coefficients, qh_ref, sole_depth, scenario.postural, hold))
     if hold is not None:
         held = builder.AddNamedSystem("tether_held", TrajectorySource(perturbation.held(scenario.duration_s)))
         builder.Connect(held.get_output_port(), postural.GetInputPort("held"))
     builder.Connect(d.GetOutputPort("human_state"), postural.GetInputPort("human_state"))
-    builder.Connect(postural.get_output_port(), d.GetInputPort("activation"))
+    builder.Connect(postural.GetOutputPort("activation"), d.GetInputPort("activation"))
+    builder.Connect(d.GetOutputPort("ground_reaction"), postural.GetInputPort("ground_reaction"))
+    builder.Connect(d.GetOutputPort("exo_torque"), postural.GetInputPort("device_torque"))
     platform, force = add_perturbation(builder, perturbation, scenario.duration_s, plant.num_velocities(),
                                        plant.GetJointByName("pelvis_x", wb.human).velocity_start(), tether)
     builder.Connect(platform, d.GetInputPort("platform_desired_state"))
     builder.Connect(force, d.GetInputPort("applied_generalized_force"))
     sensors = ukf = None
+    if controller is not None and not assisted:
+        raise HexoInputError("balance: a device controller takes the assistance's slot: it needs assisted=True")
     if assisted:
         sensors = builder.AddSystem(exo_sensors(scenario.sensors))
         builder.Connect(d.GetOutputPort("exo_state"), sensors.GetInputPort("exo_state"))
-        s_ref = chain_coordinates()["r"] @ qh_ref
-        Q, R, P0 = noise_covariances(scenario.ukf, scenario.sensors)
-        x0 = np.r_[s_ref, np.zeros(3), chain.gravity_torque(s_ref), 0.0]
-        # sample, filter, control in that order within each period: the sensors sample sample_lead_s before the
-        # control tick, the filter fuses that sample half-way to the tick (module doc)
-        offset = scenario.ukf.period_s - scenario.sensors.sample_lead_s / 2
-        ukf = builder.AddNamedSystem("ukf", UnscentedKalmanFilter(chain, scenario.ukf.period_s, Q, R, P0, x0,
-                                                                  offset_s=offset))
-        user = chain_gain(feedback_law(chain, coefficients, qh_ref, scenario.postural))
-        assistance = builder.AddSystem(assistance_controller(chain, s_ref, config.actuators.torque_limit_Nm, user,
-                                                             scenario.assistance))
-        builder.Connect(sensors.GetOutputPort("measurement"), ukf.GetInputPort("measurement"))
-        builder.Connect(ukf.GetOutputPort("estimate"), assistance.GetInputPort("estimate"))
-        builder.Connect(assistance.GetOutputPort("exo_command"), ukf.GetInputPort("exo_command"))
-        builder.Connect(assistance.GetOutputPort("exo_command"), d.GetInputPort("exo_command"))
+        builder.ExportOutput(sensors.GetOutputPort("measurement"), "measurement")
+        if controller is None:
+            controller = device_controller(scenario, wb, chain, q_ref)
+            ukf = controller.GetSubsystemByName("ukf")
+        _plug_device_controller(builder, builder.AddSystem(controller), sensors, d)
     else:
         passive = builder.AddNamedSystem("passive_exo", ConstantVectorSource(np.zeros(len(EXO_JOINTS))))
         builder.Connect(passive.get_output_port(), d.GetInputPort("exo_command"))
     diagram = builder.Build()
     diagram.set_name("balance_closed_loop")
-    return BalanceDiagram(diagram, wb, chain, postural, sensors, ukf, q_ref, q0, tether)
+    return BalanceDiagram(diagram, wb, chain, postural, sensors, ukf, q_ref, q0, tether,
+                          _settle_time(scenario, wb.config.time_step_s, perturbation))
+
+
+def _settle_time(scenario: BalanceScenario, plant_step_s: float, perturbation: Perturbation | None) -> float:
+    """:data:`SETTLE_S`, or the perturbation's onset if sooner, floored to a common multiple of the Diagram's
+    update periods (so that the settled state is in phase with every periodic event at t = 0)."""
+    periods_us = [round(1e6 * p) for p in (plant_step_s, scenario.postural.update_period_s,
+                                            scenario.sensors.sample_period_s, scenario.ukf.period_s,
+                                            scenario.assistance.update_period_s)]
+    common_s = math.lcm(*periods_us) / 1e6
+    onset = perturbation.onset_s if perturbation is not None else math.inf
+    return common_s * math.floor(min(SETTLE_S, onset) / common_s + 1e-9)
 
 
 def initial_context(trial: BalanceDiagram, seed: int = 0, ukf_state: np.ndarray | None = None):
-    """A context at the trial's initial posture, at rest, every controller started as if it had stood there;
-    sensor noise seeded by ``seed``; ``ukf_state`` overrides the UKF's initial mean (a wrong initial guess)."""
+    """A context at t = 0 after ``trial.settle_s`` of quiet stance (the contact compressing under the body's
+    weight, every controller's delays and filters filled) from the trial's initial posture at rest, every
+    controller started as if it had stood there; sensor noise seeded by ``seed``; ``ukf_state`` then restarts
+    the UKF from that mean and its initial covariance (a wrong initial guess). Before the onset the perturbation
+    sources hold their initial values, so the quiet stance is the trial's own; its end is moved to t = 0 (in
+    phase with every periodic event, :func:`_settle_time`), so the recording starts settled."""
     diagram, wb = trial.diagram, trial.wb
     context = diagram.CreateDefaultContext()
     diagram.SetRandomContext(context, RandomGenerator(seed))
@@ -307,9 +437,15 @@ def initial_context(trial: BalanceDiagram, seed: int = 0, ukf_state: np.ndarray 
         sample = trial.sensors.GetSubsystemByName("sensor_sample")
         sample.initialise(sample.GetMyMutableContextFromRoot(context),
                           wb.diagram.GetOutputPort("exo_state").Eval(wb_context))
-    if ukf_state is not None:
+    if trial.settle_s > 0:
+        settling = Simulator(diagram, context.Clone())
+        settling.Initialize()
+        settling.AdvanceTo(trial.settle_s)
+        context.SetTimeStateAndParametersFrom(settling.get_context())
+        context.SetTime(0.0)
+    if ukf_state is not None:  # the filter restarted at t = 0 from the wrong guess with its initial covariance
         ukf_context = trial.ukf.GetMyMutableContextFromRoot(context)
-        x = ukf_context.get_discrete_state_vector().value().copy()
+        x = trial.ukf.CreateDefaultContext().get_discrete_state_vector().value().copy()
         x[:STATE_SIZE] = ukf_state
         ukf_context.SetDiscreteState(x)
     return context
@@ -321,7 +457,57 @@ class TrialResult:
     outcome: dict
 
 
-def _sole_points(wb: WholeBody):
+def fall_reason(criteria: FallCriteria, com_x_m: float, heel_x_m: float, toe_x_m: float, foot_lift_m: float,
+                pelvis_drop_m: float) -> str | None:
+    """The fall one sample shows (module doc): ``com_outside_support``, ``foot_lift`` or ``pelvis_drop``, in
+    that order; None while standing. ``pelvis_drop_m``: the pelvis's height at t = 0 minus its height now."""
+    if not heel_x_m < com_x_m < toe_x_m:
+        return "com_outside_support"
+    if foot_lift_m > criteria.foot_lift_m:
+        return "foot_lift"
+    if pelvis_drop_m > criteria.pelvis_drop_m:
+        return "pelvis_drop"
+    return None
+
+
+def _foot_bodies(wb: WholeBody) -> tuple:
+    """(the platform's body index, {the exoskeleton plates' body index: side}) for :func:`_kinetics`."""
+    plant = wb.plant
+    return (plant.GetBodyByName("platform", wb.platform).index(),
+            {plant.GetBodyByName(f"exo_foot_{side}", wb.exo).index(): side for side in ("r", "l")})
+
+
+def _kinetics(ports: dict, wb_context, feet: tuple) -> dict:
+    """One sample's human joint moments and ground reactions (columns of :func:`simulate_trial`'s frame):
+    ``mtg_<joint>_Nm`` the MTG torque of each joint (:data:`~hexo_drake.mtg.JOINTS`, model signs: hip flexion,
+    knee extension, ankle dorsiflexion positive, :mod:`hexo_drake.models.whole_body`); ``grf_fx_N``,
+    ``grf_fz_N`` the platform's force on both feet (N, world x forward, z up; ``cop_x_m`` its COP) and per foot
+    ``grf_<r|l>_fx_N``, ``grf_<r|l>_fz_N``, ``cop_<r|l>_x_m`` (m, on the plane z = 0; NaN when unloaded): the
+    plates' point contacts with the platform (the study's contact model), summed as
+    :class:`~hexo_drake.models.ground.GroundReaction` sums both feet."""
+    row = {f"mtg_{joint}_Nm": value for joint, value in zip(JOINTS, ports["mtg_torque"].Eval(wb_context))}
+    total = ports["ground_reaction"].Eval(wb_context)
+    row.update({"grf_fx_N": total[0], "grf_fz_N": total[1]})
+    platform, sides = feet
+    force, moment = {side: np.zeros(3) for side in sides.values()}, dict.fromkeys(sides.values(), 0.0)
+    results = ports["contact_results"].Eval(wb_context)
+    for i in range(results.num_point_pair_contacts()):
+        info = results.point_pair_contact_info(i)
+        bodies = (info.bodyA_index(), info.bodyB_index())
+        foot = next((sides[b] for b in bodies if b in sides), None)
+        if platform not in bodies or foot is None:
+            continue
+        f, p = info.contact_force() * (1.0 if bodies[0] == platform else -1.0), info.contact_point()
+        force[foot] += f
+        moment[foot] += p[2] * f[0] - p[0] * f[2]
+    for side in sides.values():
+        fz = force[side][2]
+        row.update({f"grf_{side}_fx_N": force[side][0], f"grf_{side}_fz_N": fz,
+                    f"cop_{side}_x_m": -moment[side] / fz if fz > 1e-9 else math.nan})
+    return row
+
+
+def sole_points(wb: WholeBody):
     """(body, point in body) of the exoskeleton plates' heel and toe, bottom face."""
     g = wb.geometry
     z = -g.ankle_height_m - wb.config.exo.foot_plate_thickness_m
@@ -331,27 +517,30 @@ def _sole_points(wb: WholeBody):
 
 def simulate_trial(scenario: BalanceScenario, strength_factor: float, assisted: bool,
                    perturbation: Perturbation | None, seed: int | None = None, record: bool = True,
-                   ukf_state: np.ndarray | None = None) -> TrialResult:
-    """Run one trial to ``scenario.duration_s`` or its fall (module doc). ``record`` keeps the time series.
+                   ukf_state: np.ndarray | None = None, controller=None) -> TrialResult:
+    """Run one trial to ``scenario.duration_s`` or its fall (module doc). ``record`` keeps the time series;
+    ``controller``: a user's device controller (:func:`build_balance_diagram`).
     Raises :class:`~hexo_drake.budget.BudgetExceeded` once it has taken ``scenario.wall_clock_budget_s``."""
     with budget.limit(scenario.wall_clock_budget_s, "a balance trial", "wall_clock_budget_s"):
-        return _simulate_trial(scenario, strength_factor, assisted, perturbation, seed, record, ukf_state)
+        return _simulate_trial(scenario, strength_factor, assisted, perturbation, seed, record, ukf_state, controller)
 
 
-def _simulate_trial(scenario, strength_factor, assisted, perturbation, seed, record, ukf_state) -> TrialResult:
-    trial = build_balance_diagram(scenario, strength_factor, assisted, perturbation)
+def _simulate_trial(scenario, strength_factor, assisted, perturbation, seed, record, ukf_state,
+                    controller=None) -> TrialResult:
+    trial = build_balance_diagram(scenario, strength_factor, assisted, perturbation, controller)
     diagram, wb, plant = trial.diagram, trial.wb, trial.wb.plant
     context = initial_context(trial, scenario.seed if seed is None else seed, ukf_state)
     simulator = Simulator(diagram, context)
     simulator.Initialize()
     d, wb_context = wb.diagram, wb.diagram.GetMyContextFromRoot(context)
     ports = {name: d.GetOutputPort(name) for name in ("plant_state", "ground_reaction", "support_polygon",
-                                                      "cuff_forces", "exo_torque", "mtg_torque")}
+                                                      "cuff_forces", "exo_torque", "mtg_torque", "contact_results")}
     estimate = trial.ukf.GetOutputPort("estimate") if trial.ukf is not None else None
     ukf_context = trial.ukf.GetMyContextFromRoot(context) if trial.ukf is not None else None
     work = plant.CreateDefaultContext()
     instances = [wb.human, wb.exo]
-    soles = _sole_points(wb)
+    soles = sole_points(wb)
+    feet = _foot_bodies(wb)
     ankle_body = plant.GetBodyByName("exo_foot_r", wb.exo)
     nq = plant.num_positions()
     pelvis_z = plant.GetJointByName("pelvis_z", wb.human).position_start()
@@ -371,6 +560,7 @@ def _simulate_trial(scenario, strength_factor, assisted, perturbation, seed, rec
     capped = trial.postural.GetSubsystemByName("cop_limit")
     capped_context = capped.GetMyContextFromRoot(context)
     activation = trial.postural.GetOutputPort("activation")
+    capacity_used = trial.postural.GetOutputPort("capacity_used")
     postural_context = trial.postural.GetMyContextFromRoot(context)
     ankle_r = JOINTS.index("ankle_r")
     lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
@@ -411,7 +601,7 @@ def _simulate_trial(scenario, strength_factor, assisted, perturbation, seed, rec
         row.update({f"s_{j}_rad": v for j, v in zip(("ankle", "knee", "hip"), s_true)})
         row.update({f"s_exo_{j}_rad": x[i] for j, i in zip(("ankle", "knee", "hip"), exo_q)})
         row.update({f"exo_torque_{j}_Nm": v for j, v in zip(EXO_JOINTS, tau)})
-        if estimate is not None:
+        if estimate is not None and record:  # recorded columns only (the outcome needs none of them)
             e = estimate.Eval(ukf_context)
             row.update({f"s_{j}_estimate_rad": v for j, v in zip(("ankle", "knee", "hip"), e[:3])})
             row.update({f"sdot_{j}_estimate_rad_per_s": v for j, v in zip(("ankle", "knee", "hip"), e[3:6])})
@@ -421,16 +611,21 @@ def _simulate_trial(scenario, strength_factor, assisted, perturbation, seed, rec
         row["ankle_command_Nm"] = float(asked[ankle_r])
         cap_bound = bool(np.abs(capped.get_output_port().Eval(capped_context) - asked).max() > 1e-9)
         row["ankle_mtg_torque_Nm"] = float(ports["mtg_torque"].Eval(wb_context)[ankle_r])
+        if record:  # recorded columns only (the outcome needs none of them)
+            row.update(_kinetics(ports, wb_context, feet))
         a = activation.Eval(postural_context)
         row["activation_max"] = float(a.max())
+        used = capacity_used.Eval(postural_context)
+        row["capacity_used_max"] = float(used.max())
         if record:
             row.update({f"q{i}": v for i, v in enumerate(x[:nq])})
         rows.append(row)
         for name, bound, detail in (
                 ("foot_rotation", min(row["cop_x_m"] - heel, toe - row["cop_x_m"]) < crit.cop_edge_m,
                  "COP at the heel" if row["cop_x_m"] - heel < toe - row["cop_x_m"] else "COP at the toe"),
-                ("mtg_saturation", a.max() >= crit.saturated_activation,
-                 ("flexor " if int(np.argmax(a)) < len(JOINTS) else "extensor ") + JOINTS[int(np.argmax(a)) % len(JOINTS)]),
+                ("mtg_saturation", used.max() >= crit.saturated_fraction,
+                 ("flexor " if int(np.argmax(used)) < len(JOINTS) else "extensor ")
+                 + JOINTS[int(np.argmax(used)) % len(JOINTS)]),
                 ("joint_limit", any(min(x[i] - lower[i], upper[i] - x[i]) < JOINT_LIMIT_TOLERANCE_RAD for i in limited),
                  ", ".join(n for i, n in limited.items()
                            if min(x[i] - lower[i], upper[i] - x[i]) < JOINT_LIMIT_TOLERANCE_RAD)),
@@ -438,12 +633,7 @@ def _simulate_trial(scenario, strength_factor, assisted, perturbation, seed, rec
                 ("com_outside_support", not heel < com[0] < toe, "")):
             if bound and name not in bindings and t > 0:
                 bindings[name] = (t, detail)
-        if not heel < com[0] < toe:
-            reason = "com_outside_support"
-        elif lift > crit.foot_lift_m:
-            reason = "foot_lift"
-        elif x[pelvis_z] < z0 - crit.pelvis_drop_m:
-            reason = "pelvis_drop"
+        reason = fall_reason(crit, com[0], heel, toe, lift, z0 - x[pelvis_z])
         if reason is not None:
             fall_time = t
             break
@@ -513,8 +703,8 @@ def monotonic(outcomes: list[bool]) -> bool:
 
 def lean_maximum(scenario: BalanceScenario) -> float:
     """The envelope's largest forward lean: ``max_lean_rad`` held just (0.1°) below the static limit."""
-    wb = build_whole_body(load_subject(scenario.subject), WholeBodyConfig(anthropometry=scenario.anthropometry,
-                                                                         human_posture_gains=None))
+    wb = build_whole_body(scenario_subject(scenario), WholeBodyConfig(anthropometry=scenario.anthropometry,
+                                                                     human_posture_gains=None))
     context = wb.plant.CreateDefaultContext()
     wb.plant.SetPositions(context, wb.standing_positions())
     s_ref = chain_coordinates()["r"] @ wb.plant.GetPositions(context, wb.human)
@@ -523,37 +713,20 @@ def lean_maximum(scenario: BalanceScenario) -> float:
 
 
 def recovery_limit(scenario: BalanceScenario, kind: str, strength_factor: float, assisted: bool) -> dict:
-    """The largest recovered size of ``kind``: first a scan of ``scan_points`` sizes up to the maximum; if
-    its outcomes are not monotonic the cell is reported as such (``monotonic`` False, ``recovered`` the
+    """The largest recovered size of ``kind`` in this process, one trial after the other (the envelope's search,
+    :class:`~hexo_drake.studies.balance_envelope.CellSearch`): a scan of ``scan_points`` sizes up to the maximum;
+    if its outcomes are not monotonic the cell is reported as such (``monotonic`` False, ``recovered`` the
     largest size recovered below the first fall, ``recovered_above`` those recovered beyond it) and not
-    bisected through; else ``steps`` bisections between the last recovered and the first fallen size.
-    Returns the bracket (recovered, failed; failed None if even the maximum was recovered) and every
-    trial's outcome."""
-    trials = []
+    bisected through; else bisections between the last recovered and the first fallen size down to the kind's
+    resolution. Returns the bracket (recovered, failed; failed None if even the maximum was recovered), the
+    first binding constraint at each end and every trial's outcome."""
+    from hexo_drake.studies.balance_envelope import cell_search
 
-    def recovered(size):
-        outcome = simulate_trial(scenario, strength_factor, assisted, scenario.perturbation(kind, size),
-                                 record=False).outcome
-        trials.append({"kind": kind, "size": size, "strength_factor": strength_factor, "assisted": assisted, **outcome})
-        return outcome["recovered"]
-
-    top = lean_maximum(scenario) if kind.startswith("lean") else scenario.envelope.maximum(kind)
-    n = scenario.envelope.scan_points
-    sizes = [top * k / n for k in range(1, n + 1)]
-    scan = [recovered(size) for size in sizes]
-    cell = {"kind": kind, "strength_factor": strength_factor, "assisted": assisted, "monotonic": monotonic(scan)}
-    first_fall = scan.index(False) if False in scan else None
-    low = sizes[first_fall - 1] if first_fall else 0.0
-    if first_fall is None:
-        return {**cell, "recovered": top, "failed": None, "trials": trials}
-    high = sizes[first_fall]
-    if not cell["monotonic"]:
-        return {**cell, "recovered": low, "failed": high, "trials": trials,
-                "recovered_above": [size for size, ok in zip(sizes, scan) if ok and size > high]}
-    for _ in range(scenario.envelope.steps):
-        middle = (low + high) / 2
-        low, high = (middle, high) if recovered(middle) else (low, middle)
-    return {**cell, "recovered": low, "failed": high, "trials": trials}
+    search = cell_search(scenario, kind, strength_factor, assisted)
+    while sizes := search.next_sizes():
+        search.record(sizes, [simulate_trial(scenario, strength_factor, assisted, scenario.perturbation(kind, size),
+                                             record=False).outcome for size in sizes])
+    return search.result()
 
 
 def lean_release_scan(scenario: BalanceScenario, strength_factor: float, center_rad: float,
@@ -597,7 +770,8 @@ def _map(function, tasks: list[tuple], workers: int) -> list:
     return results
 
 
-def _unit(kind: str) -> tuple[str, float]:
+def envelope_unit(kind: str) -> tuple[str, float]:
+    """(unit, scale from SI) of ``kind``'s sizes in the envelope's tables: cm, N·s or degrees."""
     return {"translation": ("cm", 100.0), "push": ("Ns", 1.0), "lean": ("deg", 180 / math.pi)}[kind.split("_")[0]]
 
 
@@ -605,7 +779,7 @@ def envelope_table(limits: list[dict]) -> dict:
     """kind_unit → strength → {"assisted", "unassisted"} → largest recovered size (in the unit)."""
     table = {}
     for limit in limits:
-        unit, scale = _unit(limit["kind"])
+        unit, scale = envelope_unit(limit["kind"])
         key = f"{limit['kind']}_{unit}"
         value = round(limit["recovered"] * scale, 4)
         if not limit.get("monotonic", True):  # reported as such, not bisected through
@@ -616,29 +790,57 @@ def envelope_table(limits: list[dict]) -> dict:
     return table
 
 
+def binding_table(limits: list[dict]) -> dict:
+    """kind_unit → strength → {"assisted", "unassisted"} → the constraint that bound first in the smallest fallen
+    trial of the cell (what set its edge; "" where even the maximum was recovered)."""
+    table = {}
+    for limit in limits:
+        key = f"{limit['kind']}_{envelope_unit(limit['kind'])[0]}"
+        table.setdefault(key, {}).setdefault(f"{limit['strength_factor']:g}", {})[
+            "assisted" if limit["assisted"] else "unassisted"] = limit.get("binding_at_failure", "")
+    return table
+
+
+_SIZE_UNIT = {"translation": "m", "push": "Ns", "lean": "rad"}
+
+
+def size_column(kind: str) -> str:
+    """The recorded time series' column of a ``kind``'s perturbation size, its SI unit in the name: ``size_m``
+    (translation), ``size_Ns`` (push), ``size_rad`` (lean)."""
+    return f"size_{_SIZE_UNIT[kind.split('_')[0]]}"
+
+
+def _recorded_trial(scenario: BalanceScenario, strength: float, assisted: bool, kind: str, size: float,
+                    name: str) -> TrialResult:
+    """One trial recorded and labelled: columns ``trial``, ``strength_factor``, ``assisted``, ``kind``, the size
+    (:func:`size_column`), ``perturbation_onset_s``, ``perturbation_end_s`` and ``recovered`` before the time
+    series."""
+    perturbation = scenario.perturbation(kind, size)
+    result = simulate_trial(scenario, strength, assisted, perturbation)
+    for key, value in {"trial": name, "strength_factor": strength, "assisted": assisted, "kind": kind,
+                       size_column(kind): size, "perturbation_onset_s": perturbation.onset_s,
+                       "perturbation_end_s": result.outcome["perturbation_end_s"],
+                       "recovered": result.outcome["recovered"]}.items():
+        result.frame.insert(0, key, value)
+    return result
+
+
 def _figure_trial(scenario: BalanceScenario, strength: float, assisted: bool, kind: str, size: float,
                   name: str) -> pd.DataFrame:
-    result = simulate_trial(scenario, strength, assisted, scenario.perturbation(kind, size))
-    frame = result.frame
-    for key, value in {"trial": name, "strength_factor": strength, "assisted": assisted, "kind": kind,
-                       "size": size, "recovered": result.outcome["recovered"]}.items():
-        frame.insert(0, key, value)
-    return frame
+    return _recorded_trial(scenario, strength, assisted, kind, size, name).frame
 
 
 def figure_trials(scenario: BalanceScenario, strength_factor: float) -> tuple[pd.DataFrame, dict]:
     """The Fig. 1 C-D pair at ``strength_factor``: the base translation with and without assistance, recorded and
     labelled as :func:`run_balance_study` labels them (columns ``trial`` = ``fig_<strength>_<assisted|unassisted>``,
-    ``strength_factor``, ``assisted``, ``kind``, ``size``, ``recovered``). Returns (their time series, trial name →
-    outcome) — what a notebook shows of one strength without running the envelope."""
+    ``strength_factor``, ``assisted``, ``kind``, ``size_m``, ``perturbation_onset_s`` and ``_end_s``,
+    ``recovered``). Returns (their time series, trial name → outcome) — what a notebook shows of one strength
+    without running the envelope."""
     kind = "translation_backward" if scenario.translation.displacement_m < 0 else "translation_forward"
     frames, outcomes = [], {}
     for assisted in (True, False):
         name = f"fig_{strength_factor:g}_{'assisted' if assisted else 'unassisted'}"
-        result = simulate_trial(scenario, strength_factor, assisted, scenario.perturbation(kind, scenario.translation.size))
-        for key, value in {"trial": name, "strength_factor": strength_factor, "assisted": assisted, "kind": kind,
-                           "size": scenario.translation.size, "recovered": result.outcome["recovered"]}.items():
-            result.frame.insert(0, key, value)
+        result = _recorded_trial(scenario, strength_factor, assisted, kind, scenario.translation.size, name)
         frames.append(result.frame)
         outcomes[name] = result.outcome
     return pd.concat(frames, ignore_index=True), outcomes
@@ -648,11 +850,13 @@ def run_balance_study(scenario: BalanceScenario, progress=print) -> tuple[pd.Dat
     """The envelope (strength × assistance × kind), the Fig. 1 C-D trials (base translation at
     ``figure_strengths``, with and without assistance) and one recovered and one failed trial at the weakest
     unassisted user's translation limit. Returns (time series of the recorded trials, metrics)."""
-    tasks = [(scenario, kind, strength, assisted) for kind in scenario.envelope.kinds
-             for strength in scenario.strength_factors for assisted in (False, True)]
-    progress(f"balance: {len(tasks)} limits ({scenario.envelope.scan_points}-point scans, {scenario.envelope.steps} "
-             f"bisections) on {scenario.workers} workers")
-    limits = _map(recovery_limit, tasks, scenario.workers)
+    from hexo_drake.studies.balance_envelope import envelope_limits, sensitivity_table
+
+    cells = len(scenario.envelope.kinds) * len(scenario.strength_factors) * 2
+    where = scenario.envelope.scheduler or f"{scenario.workers} workers"
+    progress(f"balance: {cells} limits ({scenario.envelope.scan_points}-point scans, then bisections to "
+             f"{scenario.envelope.resolution_m * 100:g} cm / {scenario.envelope.resolution_Ns:g} N·s) on {where}")
+    limits = envelope_limits(scenario, progress)
     kind = "translation_backward" if scenario.translation.displacement_m < 0 else "translation_forward"
     weakest = min(scenario.strength_factors)
     boundary = next((lim for lim in limits if lim["kind"] == kind and lim["strength_factor"] == weakest
@@ -665,13 +869,17 @@ def run_balance_study(scenario: BalanceScenario, progress=print) -> tuple[pd.Dat
     progress(f"balance: {len(figures)} recorded trials")
     frames = _map(_figure_trial, figures, scenario.workers)
     table = pd.concat(frames, ignore_index=True)
-    metrics = {"envelope": envelope_table(limits),
+    metrics = {"envelope": envelope_table(limits), "binding_constraints": binding_table(limits),
                "limits": [{k: v for k, v in lim.items() if k != "trials"} for lim in limits],
                "trials": [t for lim in limits for t in lim["trials"]],
                "recorded_trials": {f.trial.iloc[0]: {"strength_factor": float(f.strength_factor.iloc[0]),
                                                      "assisted": bool(f.assisted.iloc[0]), "kind": f.kind.iloc[0],
-                                                     "size": float(f["size"].iloc[0]),
+                                                     size_column(f.kind.iloc[0]):
+                                                         float(f[size_column(f.kind.iloc[0])].iloc[0]),
                                                      "recovered": bool(f.recovered.iloc[0])} for f in frames}}
+    if scenario.sensitivity.factors:
+        progress(f"balance: sensitivity of the edges to {', '.join(scenario.sensitivity.factors)}")
+        metrics["sensitivity"] = sensitivity_table(scenario, limits, progress).to_dict(orient="records")
     return table, metrics
 
 
@@ -681,15 +889,25 @@ def summary_lines(metrics: dict) -> list[str]:
     for key, by_strength in metrics["envelope"].items():
         lines.append(f"{key}: " + "; ".join(f"{s}: {v.get('unassisted')} → {v.get('assisted')} assisted"
                                             for s, v in by_strength.items()))
+    for key, by_strength in metrics.get("binding_constraints", {}).items():
+        lines.append(f"{key} bound first by: " + "; ".join(f"{s}: {v.get('unassisted') or '-'} → "
+                                                           f"{v.get('assisted') or '-'} assisted"
+                                                           for s, v in by_strength.items()))
     lines.append(f"{len(metrics['trials'])} envelope trials, "
                  f"{sum(not t['recovered'] for t in metrics['trials'])} falls")
     return lines
 
 
 def write_reproduction(out, scenario: BalanceScenario, table: pd.DataFrame, metrics: dict) -> None:
-    """Write the study's results into ``out``, each file atomically: scenario.yaml, timeseries.parquet,
-    metrics.json, the Fig. 1 C-D figure and HTML replays of the recovered and the failed boundary trial."""
+    """Write the study's results into ``out``, each file atomically: scenario.yaml, timeseries.parquet (the
+    recorded trials, :func:`_recorded_trial`'s labels then :func:`simulate_trial`'s columns, among them the joint
+    moments and ground reactions of :func:`_kinetics`), metrics.json, the Fig. 1 C-D figure (in the formats of the
+    enclosing :func:`~hexo_drake.io.results.figure_formats`), each recorded trial's ground reactions in OpenSim's
+    external-loads layout (``<trial>_ground_reactions.mot``: OpenSim's ground frame is x forward, y up, so
+    ``force_vy`` is hexo's F_z; the COP on the platform's plane, ``force_py`` 0; the sagittal model has no lateral
+    force, point or free moment, written as 0) and HTML replays of the recovered and the failed boundary trial."""
     from hexo_drake.config import to_mapping
+    from hexo_drake.io.opensim import write_ground_reactions
     from hexo_drake.io.results import write_figure, write_json, write_table, write_yaml
     from hexo_drake.models.whole_body import populate_plant
     from hexo_drake.plots import balance_com_cop_figure
@@ -702,7 +920,19 @@ def write_reproduction(out, scenario: BalanceScenario, table: pd.DataFrame, metr
     positions = [c for c in table.columns if c[0] == "q" and c[1:].isdigit()]
     write_table(out / "timeseries.parquet", table.drop(columns=positions))
     write_json(out / "metrics.json", metrics)
+    if metrics.get("sensitivity"):
+        from hexo_drake.io.results import write_text
+        from hexo_drake.studies.balance_envelope import sensitivity_markdown
+
+        sensitivity = pd.DataFrame(metrics["sensitivity"])
+        write_table(out / "sensitivity.csv", sensitivity)
+        write_text(out / "sensitivity.md", sensitivity_markdown(sensitivity))
     write_figure(out / "fig1_com_cop.png", figure)
+    for name, trial in table.groupby("trial", sort=False):
+        write_ground_reactions(out / f"{name}_ground_reactions.mot", trial.time_s, {
+            foot: {"force_vx": trial[f"grf_{side}_fx_N"], "force_vy": trial[f"grf_{side}_fz_N"],
+                   "force_px": trial[f"cop_{side}_x_m"].fillna(0.0)}  # NaN: unloaded, the point is moot
+            for foot, side in (("right", "r"), ("left", "l"))})
     subject = load_subject(scenario.subject)
     config = WholeBodyConfig(anthropometry=scenario.anthropometry, human_posture_gains=None)
     for name in ("replay_recovered", "replay_failed"):
