@@ -16,7 +16,8 @@ EXPECTED_FIGURES = {
     "01_emg_to_knee_torque_uci.ipynb": 5,  # raw EMG, envelopes, activations, forces, τ_EMG vs τ_ID
     "02_emg_driven_knee_study.ipynb": 4,  # the seed's Figs. 3-6
     "03_balance_recovery.ipynb": 2,  # Fig. 1 C-D COM/COP, UKF COM estimate
-    "04_walking.ipynb": 2,  # gait cycle (angles, moments, GRF, residuals), pelvis residuals over the trial
+    "04_walking.ipynb": 3,  # gait cycle (angles, moments, GRF, residuals), pelvis residuals over the trial,
+    # sit-to-stand (knee and hip moments, chair and floor forces, COM and COP)
 }
 LIVE_MESHCAT = {"02_emg_driven_knee_study.ipynb", "03_balance_recovery.ipynb", "04_walking.ipynb"}
 

@@ -113,11 +113,18 @@ def test_simulated_rise():
         assert m["seat_off_s"] is not None and m["chair_force_after_seat_off_max_N"] < 0.01 * weight
         assert m["com_over_feet_at_end"]
         assert max(m["joint_rmse_deg"].values()) < 2.0
-    unassisted = runs["unassisted"]["joints"]["knee"]["peak_human_moment_Nm_per_kg"]
+    knee = {c: m["joints"]["knee"] for c, m in runs.items()}
+    unassisted = knee["unassisted"]["peak_human_moment_Nm_per_kg"]
     assert 0.5 <= unassisted <= 2.0
-    assisted = runs["knee_assist"]["joints"]["knee"]
+    # the command goes through the actuators: unpowered, the extending knee (≫ their 0.1 rad/s tanh scale at the
+    # peak) drags their Coulomb friction, which the human overcomes
+    friction = SCENARIO.actuators.coulomb_friction_Nm
+    assert knee["unassisted"]["device_torque_at_peak_Nm"] == pytest.approx(-friction, rel=1e-3)
+    assisted = knee["knee_assist"]
     reduction = 1 - assisted["peak_human_moment_Nm_per_kg"] / unassisted
-    # the human's peak falls by the device's share of the knee moment at it (3 points: the tracking's PD and the
-    # seat's load differ between the runs by a few N·m, ≈ 3 % of the ≈ 97 N·m peak)
+    # the human's peak falls by the device's share of the knee moment at it plus the friction the unassisted human
+    # drove (2 N·m, ≈ 2 % of the ≈ 99 N·m peak): by the device's added torque over the unassisted peak (3 points:
+    # the tracking's PD and the seat's load differ between the runs by a few N·m, ≈ 3 % of the peak)
     assert assisted["device_share_at_peak"] > 0.15
-    assert reduction == pytest.approx(assisted["device_share_at_peak"], abs=0.03)
+    added = assisted["device_torque_at_peak_Nm"] - knee["unassisted"]["device_torque_at_peak_Nm"]
+    assert reduction == pytest.approx(added / (unassisted * wb.subject.mass_kg), abs=0.03)

@@ -4,8 +4,9 @@ loads of :mod:`hexo_drake.control.sit_to_stand`, tracked as the walking study tr
 (:class:`hexo_drake.control.walking.WalkingTracker`: the plan's inverse dynamics, less the device's share, fed
 forward, plus the joints' implicit PD; no pelvis residuals: the chair's seat and the floor carry the body; the
 plant is the whole body's without its MTGs, :func:`simulation_diagram` says why) —
-without assistance (the device worn, zero torque), with knee extension assistance and with knee and hip extension
-assistance (fractions of the plan's extensor moments, :class:`~hexo_drake.control.sit_to_stand.Assistance`).
+without assistance (the device worn, commanded zero torque: its actuators' friction still acts), with knee
+extension assistance and with knee and hip extension assistance (fractions of the plan's extensor moments,
+:class:`~hexo_drake.control.sit_to_stand.Assistance`).
 
 Each condition reports (``metrics.json``): the human's own peak knee and hip extensor moments in N·m/kg (the
 simulated joint torques: PD, MTG passive and feed-forward), the device's torque and share of the joint's total at
@@ -37,11 +38,11 @@ from hexo_drake.control.sit_to_stand import (Assistance, Chair, Motion, MotionPa
                                              assistance_command, body_weight_N, motion_inverse_dynamics, plan_motion)
 from hexo_drake.control.walking import TrackingGains, WalkingTracker
 from hexo_drake.errors import HexoInputError
-from hexo_drake.models.exo_actuators import ExoActuatorParameters
+from hexo_drake.models.exo_actuators import ExoActuatorParameters, ExoActuators
 from hexo_drake.models.seated_knee import STANDARD_GRAVITY
 from hexo_drake.models.subject import load_subject
 from hexo_drake.models.whole_body import EXO_JOINTS, HUMAN_JOINTS, ExoParameters, WholeBody, WholeBodyConfig, \
-    build_whole_body
+    build_whole_body, filter_collisions, populate_plant
 
 CONDITIONS = ("unassisted", "knee_assist", "knee_hip_assist")
 SETTLE_S = 0.05
@@ -109,6 +110,8 @@ class SitToStandRun:
     joint_moment_Nm: np.ndarray
     """the human's own joint torques (PD, MTG passive, feed-forward), columns :data:`HUMAN_JOINTS`."""
     device_torque_Nm: np.ndarray
+    """the actuators' delivered torques (the command saturated, less their Coulomb friction), columns
+    :data:`EXO_JOINTS`."""
     com: np.ndarray
     """whole-body COM (x, z)."""
     wall_s: float
@@ -138,12 +141,14 @@ def simulation_diagram(wb: WholeBody, scenario: SitToStandScenario, plan: Motion
     dynamometers' ranges and grow exponentially beyond them (≈ 1.4 kN·m at the seated hip's 77° flexion, past the
     joints' 1 kN·m effort limit), so the human is driven by net joint torques, as inverse-dynamics studies of the
     rise report them — with the tracker (feed-forward and the joints' implicit PD), the seat, the floor's reaction
-    and the device's command (its profile, within the actuators' limits, checked up front; their friction is not
-    modelled here). Returns (diagram, plant, tracker, seat, ground)."""
+    and the device's command (its profile, within the actuators' limits at the planned speeds, checked up front)
+    through the device's actuators (:class:`~hexo_drake.models.exo_actuators.ExoActuators`: torque-speed
+    saturation at the simulated joint speeds and Coulomb friction, as the whole body's Diagram wires them).
+    Returns (diagram, plant, tracker, seat, ground)."""
     from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+    from pydrake.systems.primitives import MatrixGain
 
     from hexo_drake.models.ground import GroundReaction
-    from hexo_drake.models.whole_body import _filter_collisions, populate_plant
 
     config = wb.config
     builder = DiagramBuilder()
@@ -152,7 +157,7 @@ def simulation_diagram(wb: WholeBody, scenario: SitToStandScenario, plan: Motion
         contact_model="hydroelastic_with_fallback" if config.contact.model == "hydroelastic" else "point"), builder)
     human, exo, platform, platform_geometry, _, _, soles = populate_plant(plant, wb.subject, config)
     plant.Finalize()
-    _filter_collisions(plant, scene_graph, exo, platform_geometry)
+    filter_collisions(plant, scene_graph, exo, platform_geometry)
     tracker = builder.AddNamedSystem("sit_to_stand_tracker", WalkingTracker(wb, plan, feed_forward, scenario.gains,
                                                                             mtg_passive=False))
     seat = builder.AddNamedSystem("seat_contact", SeatContact(wb, scenario.chair))
@@ -167,7 +172,13 @@ def simulation_diagram(wb: WholeBody, scenario: SitToStandScenario, plan: Motion
     builder.Connect(seat.GetOutputPort("generalized_force"), total.get_input_port(1))
     builder.Connect(total.get_output_port(), plant.get_applied_generalized_force_input_port())
     builder.Connect(tracker.GetOutputPort("human_desired_state"), plant.get_desired_state_input_port(human))
-    builder.Connect(profile.get_output_port(), plant.get_actuation_input_port(exo))
+    actuators = builder.AddNamedSystem("exo_actuators", ExoActuators(config.actuators, len(EXO_JOINTS)))
+    exo_velocity = builder.AddNamedSystem("exo_joint_velocity", MatrixGain(plant.MakeStateSelectorMatrix(
+        [plant.GetJointByName(n, exo).index() for n in EXO_JOINTS])[len(EXO_JOINTS):]))
+    builder.Connect(plant.get_state_output_port(), exo_velocity.get_input_port())
+    builder.Connect(exo_velocity.get_output_port(), actuators.GetInputPort("joint_velocity"))
+    builder.Connect(profile.get_output_port(), actuators.GetInputPort("command"))
+    builder.Connect(actuators.GetOutputPort("torque"), plant.get_actuation_input_port(exo))
     for port, size in ((plant.get_actuation_input_port(human), len(HUMAN_JOINTS)),
                        (plant.get_desired_state_input_port(platform), 2)):
         builder.Connect(builder.AddSystem(ConstantVectorSource(np.zeros(size))).get_output_port(), port)
@@ -390,7 +401,6 @@ def write_reproduction(out, scenario: SitToStandScenario, table: pd.DataFrame, m
     condition (the chair drawn), into ``out``."""
     from hexo_drake.config import to_mapping
     from hexo_drake.io.results import write_figure, write_json, write_table, write_yaml
-    from hexo_drake.visualization import replay_html
 
     out = Path(out)
     write_yaml(out / "scenario.yaml", to_mapping(scenario))
@@ -399,8 +409,22 @@ def write_reproduction(out, scenario: SitToStandScenario, table: pd.DataFrame, m
     write_figure(out / "fig_sit_to_stand.png", figure(table, metrics))
     if scenario.replay:
         for condition, run in runs.items():
-            replay_html(lambda plant, run=run: add_chair_models(plant, run.wb, scenario.chair, run.plan.q[0, 0]), run.time_s,
-                        run.positions, out / f"replay_{condition}.html", time_step_s=run.wb.config.time_step_s)
+            sit_to_stand_replay(run, scenario.chair, path=out / f"replay_{condition}.html")
+
+
+def sit_to_stand_replay(run: SitToStandRun, chair: Chair, meshcat=None, path=None):
+    """One condition's rise, the chair drawn, as a Meshcat recording in ``meshcat`` (a live viewer from
+    ``StartMeshcat()``; default one private to this process); with ``path``, also saved as standalone HTML.
+    Returns the Meshcat."""
+    from hexo_drake.io.results import write_text
+    from hexo_drake.visualization import record_replay
+
+    wb = run.wb
+    meshcat = record_replay(lambda plant: add_chair_models(plant, wb, chair, run.plan.q[0, 0]), run.time_s,
+                            run.positions, meshcat, time_step_s=wb.config.time_step_s)
+    if path is not None:
+        write_text(Path(path), meshcat.StaticHtml())
+    return meshcat
 
 
 def add_chair_models(plant, wb: WholeBody, chair: Chair, hip_x: float) -> None:
@@ -409,7 +433,6 @@ def add_chair_models(plant, wb: WholeBody, chair: Chair, hip_x: float) -> None:
     from pydrake.geometry import Box
     from pydrake.math import RigidTransform
 
-    from hexo_drake.models.whole_body import populate_plant
     from hexo_drake.visualization import CHAIR
 
     populate_plant(plant, wb.subject, wb.config)
