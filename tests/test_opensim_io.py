@@ -98,3 +98,31 @@ def test_emg_torque_sto_writes_moments_activations_and_forces_opensim_reads(tmp_
         labels, _, data, _ = read_with_opensim(tmp_path / name)
         assert labels == list(EMG_MUSCLES)
         np.testing.assert_allclose(data, table[[f"{m}{suffix}" for m in EMG_MUSCLES]], rtol=1e-8, atol=1e-8)
+
+
+@pytest.mark.slow
+def test_walking_study_writes_opensim_files_in_the_models_names_and_signs(tmp_path, shared_dir):
+    """The walking study's OpenSim files name the coordinates as gait10dof18musc does (OpenSim's own coordinate
+    set of the model) and carry its signs: the simulated knee_angle_r tracks the trial's own IK knee_angle_r
+    (flexion negative, ~−60° in swing) within a few degrees RMS; the two feet's vertical forces average, over the
+    trial, to the force plates' average (both are the body's weight plus its mean vertical acceleration, ~0)."""
+    from hexo_drake.studies.walking import WalkingScenario, run_walking_study, write_reproduction
+
+    scenario = WalkingScenario(conditions=["no_device"], replay=False)
+    table, metrics, runs = run_walking_study(scenario, progress=lambda message: None)
+    write_reproduction(tmp_path, scenario, table, metrics, runs)
+    labels, time, data, degrees = read_with_opensim(tmp_path / "no_device_coordinates.mot")
+    model = opensim.Model(str(shared_dir / "data" / "gait10dof18musc" / "subject01.osim"))
+    coordinates = {model.getCoordinateSet().get(i).getName() for i in range(model.getCoordinateSet().getSize())}
+    assert degrees and set(labels) <= coordinates
+    ik = read_with_opensim(shared_dir / "data" / "gait10dof18musc" / "subject01_walk_IK.mot")
+    inside = (time > ik[1][0] + 0.1) & (time < ik[1][-1] - 0.1)
+    recorded = np.interp(time[inside], ik[1], ik[2][:, ik[0].index("knee_angle_r")])
+    simulated = data[inside, labels.index("knee_angle_r")]
+    assert recorded.min() < -50.0 and np.sqrt(np.mean((simulated - recorded) ** 2)) < 3.0
+    labels, _, forces, _ = read_with_opensim(tmp_path / "no_device_generalized_forces.sto")
+    assert {f"{c}_moment" for c in coordinates} >= set(labels) and "knee_angle_r_moment" in labels
+    labels, _, grf, _ = read_with_opensim(tmp_path / "no_device_ground_reactions.mot")
+    total = grf[:, labels.index("ground_force_vy")] + grf[:, labels.index("1_ground_force_vy")]
+    measured = (table.grf_r_z_measured_N + table.grf_l_z_measured_N).to_numpy()
+    assert total.mean() == pytest.approx(measured.mean(), rel=0.1)

@@ -15,6 +15,9 @@ written atomically (:func:`hexo_drake.io.results.write_text`). The knee files co
   extension), others as ``knee_angle_r_moment_<what>``;
 - muscle activations (``.sto``, 0-1) and forces (``.sto``, N): a column per gait2392 muscle name, as
   OpenSim's StaticOptimization writes them;
+- the whole body's sagittal joints (:func:`write_sagittal_frame`): hexo's ``hip_r``, ``knee_r``, ``ankle_r`` (…``_l``)
+  as OpenSim's ``hip_flexion_r``, ``knee_angle_r``, ``ankle_angle_r``, with the same signs
+  (:mod:`hexo_drake.models.whole_body`: hip flexion, knee extension, ankle dorsiflexion positive, as in gait2392);
 - ground reactions (``.mot``, OpenSim's external-loads layout, :func:`write_ground_reactions`):
   ``ground_force_v[xyz]`` (N), ``ground_force_p[xyz]`` (m), ``ground_torque_[xyz]`` (N·m) for the right
   foot, the same with a ``1_`` prefix for the left (the names the ExternalLoads file of
@@ -33,6 +36,8 @@ KNEE_MOMENT = f"{KNEE_COORDINATE}_moment"
 GROUND_REACTION_SUFFIXES = ("force_vx", "force_vy", "force_vz", "force_px", "force_py", "force_pz",
                             "torque_x", "torque_y", "torque_z")
 FOOT_PREFIX = {"right": "ground_", "left": "1_ground_"}
+SAGITTAL_COORDINATE = {"hip": "hip_flexion", "knee": "knee_angle", "ankle": "ankle_angle"}
+"""hexo's whole-body joint → OpenSim's coordinate (``<joint>_<side>`` → ``<coordinate>_<side>``; same signs)."""
 
 
 def write_storage(path: str | Path, time_s, columns: dict, *, name: str = "hexo", in_degrees: bool = False) -> Path:
@@ -114,3 +119,27 @@ def write_knee_frame(out: Path, stem: str, frame: pd.DataFrame, *, angle: str, a
         written.append(write_muscle_table(out / f"{stem}_muscle_forces.sto", time,
                                           {m: frame[c] for m, c in forces.items()}, "force"))
     return written
+
+
+def opensim_coordinate(joint: str) -> str:
+    """``"knee_r"`` → ``"knee_angle_r"`` (:data:`SAGITTAL_COORDINATE`)."""
+    name, _, side = joint.rpartition("_")
+    if name not in SAGITTAL_COORDINATE or side not in ("r", "l"):
+        raise ValueError(f"{joint!r} is not a whole-body joint <hip|knee|ankle>_<r|l>")
+    return f"{SAGITTAL_COORDINATE[name]}_{side}"
+
+
+def write_sagittal_frame(out: Path, stem: str, time_s, angles_deg: dict, moments_Nm: dict, vertical_grf_N: dict
+                         ) -> list[Path]:
+    """A whole-body trial as OpenSim files in ``out``: ``<stem>_coordinates.mot`` (the joints' angles, deg),
+    ``<stem>_generalized_forces.sto`` (the human's joint moments, ``<coordinate>_moment``, N·m) and
+    ``<stem>_ground_reactions.mot`` (each foot's vertical force as ``force_vy``, N; OpenSim's ground y is up);
+    keys are hexo's joints (``hip_r``…) and feet (``right``, ``left``)."""
+    out = Path(out)
+    return [write_storage(out / f"{stem}_coordinates.mot", time_s,
+                          {opensim_coordinate(j): v for j, v in angles_deg.items()}, name="Coordinates", in_degrees=True),
+            write_storage(out / f"{stem}_generalized_forces.sto", time_s,
+                          {f"{opensim_coordinate(j)}_moment": v for j, v in moments_Nm.items()},
+                          name="Inverse Dynamics Generalized Forces"),
+            write_ground_reactions(out / f"{stem}_ground_reactions.mot", time_s,
+                                   {foot: {"force_vy": v} for foot, v in vertical_grf_N.items()})]

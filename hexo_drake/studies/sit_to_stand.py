@@ -397,9 +397,12 @@ def summary_lines(metrics: dict) -> list[str]:
 
 
 def write_reproduction(out, scenario: SitToStandScenario, table: pd.DataFrame, metrics: dict, runs: dict) -> None:
-    """scenario.yaml, timeseries.parquet, metrics.json, fig_sit_to_stand.png and (``replay``) one HTML replay per
-    condition (the chair drawn), into ``out``."""
+    """scenario.yaml, timeseries.parquet, metrics.json, fig_sit_to_stand.png, per condition the OpenSim files of
+    :func:`~hexo_drake.io.opensim.write_sagittal_frame` (joint angles, the human's joint moments, each foot's
+    vertical ground reaction: half the floor's, the two legs following one plan) and (``replay``) one HTML replay
+    (the chair drawn), into ``out``."""
     from hexo_drake.config import to_mapping
+    from hexo_drake.io.opensim import write_sagittal_frame
     from hexo_drake.io.results import write_figure, write_json, write_table, write_yaml
 
     out = Path(out)
@@ -407,6 +410,10 @@ def write_reproduction(out, scenario: SitToStandScenario, table: pd.DataFrame, m
     write_table(out / "timeseries.parquet", table)
     write_json(out / "metrics.json", metrics)
     write_figure(out / "fig_sit_to_stand.png", figure(table, metrics))
+    for condition, frame in table.groupby("condition", sort=False):
+        write_sagittal_frame(out, str(condition), frame.time_s, {j: frame[f"{j}_deg"] for j in HUMAN_JOINTS},
+                             {j: frame[f"{j}_moment_Nm"] for j in HUMAN_JOINTS},
+                             dict.fromkeys(("right", "left"), frame.ground_Fz_N / 2))
     if scenario.replay:
         for condition, run in runs.items():
             sit_to_stand_replay(run, scenario.chair, path=out / f"replay_{condition}.html")

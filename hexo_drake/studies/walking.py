@@ -684,9 +684,11 @@ def summary_lines(metrics: dict) -> list[str]:
 
 
 def write_reproduction(out, scenario: WalkingScenario, table: pd.DataFrame, metrics: dict, runs: dict) -> None:
-    """scenario.yaml, timeseries.parquet, metrics.json, fig_gait_cycle.png and (``replay``) one HTML replay per
-    condition, into ``out``."""
+    """scenario.yaml, timeseries.parquet, metrics.json, fig_gait_cycle.png, per condition the OpenSim files of
+    :func:`~hexo_drake.io.opensim.write_sagittal_frame` (joint angles, the human's joint moments, vertical ground
+    reactions) and (``replay``) one HTML replay, into ``out``."""
     from hexo_drake.config import to_mapping
+    from hexo_drake.io.opensim import write_sagittal_frame
     from hexo_drake.io.results import write_figure, write_json, write_table, write_yaml
 
     out = Path(out)
@@ -694,6 +696,10 @@ def write_reproduction(out, scenario: WalkingScenario, table: pd.DataFrame, metr
     write_table(out / "timeseries.parquet", table)
     write_json(out / "metrics.json", metrics)
     write_figure(out / "fig_gait_cycle.png", gait_cycle_figure(table, tuple(metrics["gait_cycle_s"])))
+    for condition, frame in table.groupby("condition", sort=False):
+        write_sagittal_frame(out, str(condition), frame.time_s, {j: frame[f"{j}_deg"] for j in HUMAN_JOINTS},
+                             {j: frame[f"{j}_moment_Nm"] for j in HUMAN_JOINTS},
+                             {foot: frame[f"grf_{s}_z_N"] for s, foot in SIDES.items()})
     if scenario.replay:
         for condition, run in runs.items():
             walking_replay(run, path=out / f"replay_{condition}.html")
