@@ -605,7 +605,7 @@ def _table(run: WalkingRun) -> pd.DataFrame:
         data[f"{name}_torque_Nm"] = run.device_torque_Nm[:, i] if run.device_torque_Nm is not None else np.nan
     if run.assistance is not None:
         for i, s in enumerate(SIDES):
-            data[f"gait_phase_{s}"] = run.assistance[:, i]
+            data[f"gait_phase_{s}_fraction"] = run.assistance[:, i]
     return pd.DataFrame(data)
 
 
