@@ -243,7 +243,9 @@ def test_reproduce_walking_writes_the_results_folder(tmp_path):
     out = tmp_path / "walking"
     assert main(["reproduce", "walking", "--scenario", str(scenario), "--out", str(out)]) == 0
     assert {p.name for p in out.iterdir()} == {"scenario.yaml", "timeseries.parquet", "metrics.json",
-                                                "fig_gait_cycle.png", "replay_transparent.html"}
+                                                "fig_gait_cycle.png", "replay_transparent.html",
+                                                "transparent_coordinates.mot", "transparent_generalized_forces.sto",
+                                                "transparent_ground_reactions.mot"}
     metrics = json.loads((out / "metrics.json").read_text())
     m = metrics["conditions"]["transparent"]
     assert m["impacts"] == [] and m["impacts_max_difference"] is None  # not evaluated with the device
