@@ -146,6 +146,21 @@ def joint_torques(coefficients: MtgCoefficients, a_fx, a_ex, q, v):
     return c.sign * (flexor - extensor + passive)
 
 
+def generator_capacity(coefficients: MtgCoefficients, q_joints: np.ndarray,
+                       v_joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(C_fx, C_ex) (N·m, ≥ 0): each generator's active torque at full activation at the joints' angles
+    ``q_joints`` and speeds ``v_joints`` (model signs), Eq. 2's τ_iso τ_θ(θ) τ_ω(ω) at the user's strength (ω
+    positive in the generator's own direction: the flexor's is the extensor's negated)."""
+    c = coefficients
+    theta, omega = c.sign * np.asarray(q_joints, float), c.sign * np.asarray(v_joints, float)
+    both = np.hstack([c.shape_fx, c.shape_ex])
+    scale = _angle_scaling(np.r_[theta, theta], both[0], both[1]) * _velocity_scaling(
+        np.r_[omega, -omega], both[2], both[3], both[4])
+    capacity = np.r_[c.tau_iso_fx_Nm, c.tau_iso_ex_Nm] * scale
+    n = len(c.sign)
+    return capacity[:n], capacity[n:]
+
+
 @TemplateSystem.define("MuscleTorqueGenerators_", T_list=[float, AutoDiffXd])
 def MuscleTorqueGenerators_(T):
     class Impl(LeafSystem_[T]):

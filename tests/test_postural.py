@@ -7,14 +7,15 @@ from pydrake.systems.analysis import Simulator
 from scipy.linalg import expm
 
 from hexo_drake.control.postural import (HUMAN_STATE_SIZE, FootEdgeLimit, MtgAllocation, PosturalGains,
-                                         chain_coordinates, chain_gain, feedback_law, generator_capacity, initialise,
-                                         isometric_capacity, postural_controller)
+                                         chain_coordinates, chain_gain, feedback_law, initialise, isometric_capacity,
+                                         postural_controller)
 from hexo_drake.errors import HexoInputError
 from hexo_drake.models.reduced import sagittal_chain
 from hexo_drake.models.seated_knee import STANDARD_GRAVITY
 from hexo_drake.models.subject import load_subject
 from hexo_drake.models.whole_body import WholeBodyConfig, build_whole_body
-from hexo_drake.mtg import JOINTS, MtgParameters, anderson2007_table, joint_torques, mtg_coefficients
+from hexo_drake.mtg import (JOINTS, MtgParameters, anderson2007_table, generator_capacity, joint_torques,
+                             mtg_coefficients)
 
 SUBJECT = load_subject("borgonovi2021")
 

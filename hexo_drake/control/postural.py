@@ -27,7 +27,7 @@ capacity at the current joint state (:class:`MtgAllocation`),
     e_fx = sat₀¹((c + max(σ τ, 0)) / C_fx),   e_ex = sat₀¹((c + max(−σ τ, 0)) / C_ex),
 
 (σ the model-to-anatomical sign, C(q, q̇) = τ_iso τ_θ(θ) τ_ω(ω) the generator's torque at full activation at
-the joints' current angle and speed (:func:`generator_capacity`), c a co-contraction torque that adds no net
+the joints' current angle and speed (:func:`hexo_drake.mtg.generator_capacity`), c a co-contraction torque that adds no net
 torque), and the excitations e pass a first-order activation dynamics (time constant τ_a) to the MTGs' a_fx,
 a_ex. So the limits the person meets are its own muscles': below saturation the MTGs deliver τ, at e = 1 a
 generator gives all it has at that angle and speed (less when shortening fast, more when lengthening), and its
@@ -51,7 +51,7 @@ from pydrake.systems.primitives import Adder, AffineSystem, DiscreteTimeDelay, L
 from hexo_drake.errors import HexoInputError
 from hexo_drake.models.reduced import CHAIN_JOINTS, SagittalChain
 from hexo_drake.models.seated_knee import STANDARD_GRAVITY
-from hexo_drake.mtg import JOINTS, MtgCoefficients, _angle_scaling, _velocity_scaling, joint_torques
+from hexo_drake.mtg import JOINTS, MtgCoefficients, generator_capacity, joint_torques
 
 HUMAN_POSITIONS = 9
 """The whole-body ``human_state`` is q then v of pelvis_x, pelvis_z, pelvis_pitch and the joints of :data:`JOINTS`."""
@@ -139,21 +139,6 @@ def sway_angle_gradient(chain: SagittalChain, s_ref: np.ndarray, step: float = 1
         com = chain.com(s)
         return np.arctan2(com[0], com[1])
     return np.array([(theta(s_ref + e) - theta(s_ref - e)) / (2 * step) for e in step * np.eye(3)])
-
-
-def generator_capacity(coefficients: MtgCoefficients, q_joints: np.ndarray,
-                       v_joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(C_fx, C_ex) (N·m, ≥ 0): each generator's active torque at full activation at the joints' angles
-    ``q_joints`` and speeds ``v_joints`` (model signs), Eq. 2's τ_iso τ_θ(θ) τ_ω(ω) at the user's strength (ω
-    positive in the generator's own direction: the flexor's is the extensor's negated)."""
-    c = coefficients
-    theta, omega = c.sign * np.asarray(q_joints, float), c.sign * np.asarray(v_joints, float)
-    both = np.hstack([c.shape_fx, c.shape_ex])
-    scale = _angle_scaling(np.r_[theta, theta], both[0], both[1]) * _velocity_scaling(
-        np.r_[omega, -omega], both[2], both[3], both[4])
-    capacity = np.r_[c.tau_iso_fx_Nm, c.tau_iso_ex_Nm] * scale
-    n = len(c.sign)
-    return capacity[:n], capacity[n:]
 
 
 def isometric_capacity(coefficients: MtgCoefficients, q_joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
