@@ -84,10 +84,11 @@ def assisted():
 
 @pytest.mark.slow
 def test_the_device_times_its_assistance_from_its_own_foot_switches(assisted):
-    """The phase restarts at each heel strike of the foot plate (its vertical ground force through 20 N for at
-    least the 40 ms debounce; the scuffs of the swing foot are shorter): once confirmed, the phase is the time since
-    the closure over the stride (walking: 0.9-1.6 s), within a step of debounce / stride; it runs at one stride per
-    last stride time, and the command is the profile at the estimated phase."""
+    """GaitPhaseAssistance in the walking Diagram, on the plant's own contact results (ContactResults has no Python
+    constructor to feed it by hand). The phase restarts at each heel strike of the foot plate (its vertical ground
+    force through 20 N for at least the 40 ms debounce; the scuffs of the swing foot are shorter): once confirmed,
+    the phase is the time since the closure over the stride (walking: 0.9-1.6 s), within a step of debounce / stride;
+    it runs at one stride per last stride time, and the command is the profile at the estimated phase."""
     scenario, _, _, runs = assisted
     run = runs["phase_assist"]
     profile = run.profile

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from hexo_drake.cli import main
-from hexo_drake.control.sit_to_stand import (Assistance, Chair, ankle_height_m, assistance_command, body_weight_N,
-                                             motion_inverse_dynamics, plan_motion)
+from hexo_drake.control.sit_to_stand import (Assistance, Chair, SeatContact, ankle_height_m, assistance_command,
+                                             body_weight_N, motion_inverse_dynamics, plan_motion)
 from hexo_drake.errors import HexoInputError
 from hexo_drake.models.whole_body import ExoParameters
 from hexo_drake.studies.sit_to_stand import SitToStandScenario, condition_metrics, prepare, simulate, whole_body
@@ -128,3 +128,36 @@ def test_simulated_rise():
     assert assisted["device_share_at_peak"] > 0.15
     added = assisted["device_torque_at_peak_Nm"] - knee["unassisted"]["device_torque_at_peak_Nm"]
     assert reduction == pytest.approx(added / (unassisted * wb.subject.mass_kg), abs=0.03)
+
+
+def test_seat_contact_is_a_spring_damper_under_each_thigh(planned):
+    """SeatContact in closed form: with both thighs' seat points d below the seat, at rest, each carries k d and the
+    base's vertical coordinate feels their sum (Jᵀ F: the floating base's z velocity moves every point 1:1); rising
+    at v, k d − c v; above the seat, nothing."""
+    wb = planned[0]
+    plant = wb.plant
+    context = plant.CreateDefaultContext()
+    pelvis_z = plant.GetJointByName("pelvis_z", wb.human)
+    pelvis_z.set_translation(context, pelvis_z.get_translation(context) + 0.5)  # the seat points near chair height
+    point = Chair().seat_point_in_thigh()
+    heights = [plant.CalcPointsPositions(context, plant.GetBodyByName(f"thigh_{s}", wb.human).body_frame(), point,
+                                         plant.world_frame())[2, 0] for s in ("r", "l")]
+    assert heights[0] == pytest.approx(heights[1], abs=1e-12)  # the default posture is symmetric
+    depth, rising = 0.004, 0.05
+    chair = Chair(height_m=heights[0] + depth)
+    seat = SeatContact(wb, chair)
+    z = pelvis_z.velocity_start()
+    state = plant.GetPositionsAndVelocities(context)
+    seat_context = seat.CreateDefaultContext()
+    for v_up, expected in ((0.0, chair.stiffness_N_per_m * depth),
+                           (rising, chair.stiffness_N_per_m * depth - chair.damping_Ns_per_m * rising)):
+        x = state.copy()
+        x[plant.num_positions() + z] = v_up
+        seat.get_input_port().FixValue(seat_context, x)
+        np.testing.assert_allclose(seat.GetOutputPort("chair_force").Eval(seat_context), [expected] * 2, rtol=1e-12)
+        assert seat.GetOutputPort("generalized_force").Eval(seat_context)[z] == pytest.approx(2 * expected, rel=1e-12)
+    seat = SeatContact(wb, dataclasses.replace(chair, height_m=heights[0] - depth))
+    seat_context = seat.CreateDefaultContext()
+    seat.get_input_port().FixValue(seat_context, state)
+    assert not seat.GetOutputPort("chair_force").Eval(seat_context).any()
+    assert not seat.GetOutputPort("generalized_force").Eval(seat_context).any()
