@@ -323,6 +323,19 @@ def _recording_options(parser) -> None:
                              "own channel)")
 
 
+def _scenario_option(parser, example: str) -> None:
+    """``--scenario FILE``, one spelling for every command that runs a scenario."""
+    parser.add_argument("--scenario", default=None, help=f"scenario YAML (default: built-in defaults; see {example})")
+
+
+def _results_options(parser) -> None:
+    """``--out DIR``, ``--overwrite`` and ``--format`` of every command that writes a results folder."""
+    parser.add_argument("--out", required=True, help="results folder")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace an existing results folder whole (default: refuse a non-empty --out)")
+    parser.add_argument("--format", default="png", help="figure formats, comma-separated, of png, pdf, svg")
+
+
 def _whole_body_options(parser) -> None:
     """The person options of the whole-body commands."""
     parser.add_argument("--subject", default="borgonovi2021", help="named subject or subject YAML file")
@@ -567,13 +580,10 @@ def _parser() -> argparse.ArgumentParser:
         "simulate", help="run the knee study of a scenario file",
         description="Virtual experiment (Phase I assistive, II resistive), inverse dynamics of the "
                     "measured angle, and a forward simulation driven by τ_ID; writes tables, metrics, plots.")
-    simulate.add_argument("--scenario", default=None, help="scenario YAML (default: built-in defaults; see "
-                                                           "experiments/knee_study.yaml)")
+    _scenario_option(simulate, "experiments/knee_study.yaml")
     simulate.add_argument("scenario_file", nargs="?", default=None, metavar="SCENARIO",
                           help="deprecated spelling of --scenario (every command takes --scenario)")
-    simulate.add_argument("--out", required=True, help="results folder")
-    simulate.add_argument("--overwrite", action="store_true", help="replace an existing results folder whole (default: refuse a non-empty --out)")
-    simulate.add_argument("--format", default="png", help="figure formats, comma-separated, of png, pdf, svg")
+    _results_options(simulate)
     simulate.add_argument("--csv", action="store_true", help="also write timeseries.csv")
     simulate.add_argument("--model", default=None,
                           help="an OpenSim seated knee instead of the subject's knee on a fixed axis: "
@@ -765,11 +775,8 @@ def _parser() -> argparse.ArgumentParser:
         description="Virtual neuromusculoskeletal subject in the SEA orthosis → measured θ, τ_R and sEMG → "
                     "τ_ID and τ_EMG (uncalibrated and calibrated) → forward simulations; writes Figs. 3-6, "
                     "timeseries.parquet, metrics.json (with the seed's claims) and an HTML replay.")
-    knee_study.add_argument("--scenario", default=None, help="scenario YAML (default: built-in defaults; see "
-                                                             "experiments/reproduce_knee.yaml)")
-    knee_study.add_argument("--out", required=True, help="results folder")
-    knee_study.add_argument("--overwrite", action="store_true", help="replace an existing results folder whole (default: refuse a non-empty --out)")
-    knee_study.add_argument("--format", default="png", help="figure formats, comma-separated, of png, pdf, svg")
+    _scenario_option(knee_study, "experiments/reproduce_knee.yaml")
+    _results_options(knee_study)
     knee_study.add_argument("--model", default=None,
                             help="an imported OpenSim model (shipped name, .json or .osim) whose coupled knee is the "
                                  "subject's and the simulations' (default: the subject's fixed-axis knee)")
@@ -782,22 +789,16 @@ def _parser() -> argparse.ArgumentParser:
                     "and the EMG-driven forward simulation's angle error per recording (metrics.json), "
                     "timeseries.parquet, scenario.yaml and a figure.")
     uci_study.add_argument("--data", required=True, help="folder of the UCI .txt recordings (<n>Nsen.txt, <n>Asen.txt)")
-    uci_study.add_argument("--scenario", default=None, help="scenario YAML (default: built-in defaults; see "
-                                                            "experiments/reproduce_uci.yaml)")
-    uci_study.add_argument("--out", required=True, help="results folder")
-    uci_study.add_argument("--overwrite", action="store_true", help="replace an existing results folder whole (default: refuse a non-empty --out)")
-    uci_study.add_argument("--format", default="png", help="figure formats, comma-separated, of png, pdf, svg")
+    _scenario_option(uci_study, "experiments/reproduce_uci.yaml")
+    _results_options(uci_study)
     uci_study.set_defaults(run=_reproduce_uci)
     balance_study = reproduce_commands.add_parser(
         "balance", help="feet-in-place balance with and without model-based exoskeleton assistance (Fig. 1 C-D)",
         description="Users at 100/70/40 % strength on a translating platform and under pelvis pushes, with the "
                     "exoskeleton passive or assisting (own sensors → UKF → LQR); writes the recovery envelope and "
                     "every trial's outcome (metrics.json), timeseries.parquet, fig1_com_cop.png and HTML replays.")
-    balance_study.add_argument("--scenario", default=None, help="scenario YAML (default: built-in defaults; see "
-                                                                "experiments/reproduce_balance.yaml)")
-    balance_study.add_argument("--out", required=True, help="results folder")
-    balance_study.add_argument("--overwrite", action="store_true", help="replace an existing results folder whole (default: refuse a non-empty --out)")
-    balance_study.add_argument("--format", default="png", help="figure formats, comma-separated, of png, pdf, svg")
+    _scenario_option(balance_study, "experiments/reproduce_balance.yaml")
+    _results_options(balance_study)
     balance_study.add_argument("--model", default=None,
                                help="an OpenSim model as the human (the scenario's anthropometry opensim:MODEL): a "
                                     "shipped name such as subject01, an imported .json or an .osim; the scenario's "
@@ -810,11 +811,8 @@ def _parser() -> argparse.ArgumentParser:
                     "unpowered and with its gait-phase-timed hip/knee assistance; writes tracking, residual, "
                     "stance-phase, GRF, heel-strike reset-map and joint-moment metrics (metrics.json), "
                     "timeseries.parquet, fig_gait_cycle.png and HTML replays.")
-    walking_study.add_argument("--scenario", default=None, help="scenario YAML (default: built-in defaults; see "
-                                                                "experiments/walking.yaml)")
-    walking_study.add_argument("--out", required=True, help="results folder")
-    walking_study.add_argument("--overwrite", action="store_true", help="replace an existing results folder whole (default: refuse a non-empty --out)")
-    walking_study.add_argument("--format", default="png", help="figure formats, comma-separated, of png, pdf, svg")
+    _scenario_option(walking_study, "experiments/walking.yaml")
+    _results_options(walking_study)
     walking_study.set_defaults(run=_reproduce_walking)
     sts_study = reproduce_commands.add_parser(
         "sit-to-stand", help="rising from a chair in the exoskeleton, without and with knee (and hip) assistance",
@@ -823,13 +821,10 @@ def _parser() -> argparse.ArgumentParser:
                     "in contact; seat-off detected), unassisted and with knee and knee + hip extension assistance; "
                     "writes peak knee and hip moments (N·m/kg, the human's own), the device's share, seat-off, COM "
                     "and COP (metrics.json), timeseries.parquet, fig_sit_to_stand.png and HTML replays.")
-    sts_study.add_argument("--scenario", default=None, help="scenario YAML (default: built-in defaults; see "
-                                                            "experiments/sit_to_stand.yaml)")
+    _scenario_option(sts_study, "experiments/sit_to_stand.yaml")
     sts_study.add_argument("--chair-height-m", type=float, default=None,
                            help="the chair's seat height (m; default: the scenario's, 0.45)")
-    sts_study.add_argument("--out", required=True, help="results folder")
-    sts_study.add_argument("--overwrite", action="store_true", help="replace an existing results folder whole (default: refuse a non-empty --out)")
-    sts_study.add_argument("--format", default="png", help="figure formats, comma-separated, of png, pdf, svg")
+    _results_options(sts_study)
     sts_study.set_defaults(run=_reproduce_sit_to_stand)
     for each in _parsers(parser):
         each.formatter_class = _HelpFormatter

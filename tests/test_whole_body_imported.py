@@ -182,20 +182,25 @@ def test_quiet_standing_weight_equals_vertical_ground_reaction():
     assert abs(velocity[-1] - velocity[0]) < 0.5e-3
     assert abs(force[1:].mean() - weight) / weight < 0.5e-3 / (STANDARD_GRAVITY * window)
 
-    work = plant.CreateDefaultContext()
-    g = wb.geometry
-    z = -g.ankle_height_m - wb.config.exo.foot_plate_thickness_m
     pelvis_z = plant.GetJointByName("pelvis_z", wb.human).position_start()
     joints = [plant.GetJointByName(n, wb.human).position_start() for n in HUMAN_JOINTS]
     for q in states:
-        plant.SetPositions(work, q)
-        for side in ("r", "l"):
-            frame = plant.GetBodyByName(f"exo_foot_{side}", wb.exo).body_frame()
-            for x in (g.heel_x_m, g.toe_x_m):
-                y = 0.06 if side == "r" else -0.06
-                assert plant.CalcPointsPositions(work, frame, [x, y, z], plant.world_frame())[2, 0] < 1e-3
+        _assert_plates_on_the_ground(wb, q)
         assert q[pelvis_z] > q0[pelvis_z] - 0.02
         np.testing.assert_allclose(q[joints], q0[joints], atol=0.05)
+
+
+def _assert_plates_on_the_ground(wb, q) -> None:
+    """The exoskeleton's foot plates' heel and toe sole points (the imported feet's) within 1 mm of the ground at
+    positions ``q``."""
+    plant, g = wb.plant, wb.geometry
+    work = plant.CreateDefaultContext()
+    plant.SetPositions(work, q)
+    z = -g.ankle_height_m - wb.config.exo.foot_plate_thickness_m
+    for side, y in (("r", 0.06), ("l", -0.06)):
+        frame = plant.GetBodyByName(f"exo_foot_{side}", wb.exo).body_frame()
+        for x in (g.heel_x_m, g.toe_x_m):
+            assert plant.CalcPointsPositions(work, frame, [x, y, z], plant.world_frame())[2, 0] < 1e-3
 
 
 @pytest.fixture(scope="module")
@@ -217,17 +222,9 @@ def test_balance_trial_runs_on_the_imported_human(balance_trial):
     assert result.outcome["recovered"] and result.outcome["fall_reason"] == ""
     assert wb.config.anthropometry == MODEL and wb.subject.mass_kg == 72.6
     assert result.outcome["peak_com_excursion_m"] < 0.01
-    plant, g = wb.plant, wb.geometry
-    work = plant.CreateDefaultContext()
-    z = -g.ankle_height_m - wb.config.exo.foot_plate_thickness_m
-    columns = [f"q{i}" for i in range(plant.num_positions())]
+    columns = [f"q{i}" for i in range(wb.plant.num_positions())]
     for q in result.frame[columns].to_numpy()[::10]:
-        plant.SetPositions(work, q)
-        for side in ("r", "l"):
-            frame = plant.GetBodyByName(f"exo_foot_{side}", wb.exo).body_frame()
-            for x in (g.heel_x_m, g.toe_x_m):
-                y = 0.06 if side == "r" else -0.06
-                assert plant.CalcPointsPositions(work, frame, [x, y, z], plant.world_frame())[2, 0] < 1e-3
+        _assert_plates_on_the_ground(wb, q)
 
 
 def test_balance_foot_lift_is_measured_on_the_imported_feet(balance_trial):
